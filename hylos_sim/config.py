@@ -1,0 +1,227 @@
+"""Typed, validated configs loaded from nested TOML tables.
+
+Each config is a dataclass. Field metadata may carry ``unit`` (for docs and messages),
+``ge``/``gt``/``le`` bounds, ``choices`` and ``length``. Unknown keys, wrong types and
+out-of-range values raise :class:`ConfigError` naming the file and the dotted key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+
+def field(default=dataclasses.MISSING, *, unit: str = "", doc: str = "", **checks):
+    """A dataclass field with a unit, a one-line doc and value checks (ge, gt, le, lt, choices, length)."""
+    meta = {"unit": unit, "doc": doc, **checks}
+    if isinstance(default, (list, dict)):
+        value = default
+        return dataclasses.field(default_factory=lambda: type(value)(value), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp, source: str, key: str):
+    """Check ``value`` against the annotation ``tp``; ints are accepted where floats are asked."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(value, args[0], source, key)
+    if origin is list:
+        if not isinstance(value, list):
+            raise ConfigError(source, key, f"must be an array (got {value!r})")
+        (item_tp,) = typing.get_args(tp)
+        return [_convert(v, item_tp, source, f"{key}[{i}]") for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(source, key, f"must be a table (got {value!r})")
+        _, val_tp = typing.get_args(tp)
+        return {k: _convert(v, val_tp, source, f"{key}.{k}") for k, v in value.items()}
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(source, key, f"must be a number (got {value!r})")
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(source, key, f"must be finite (got {value!r})")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(source, key, f"must be an integer (got {value!r})")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, key, f"must be true or false (got {value!r})")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(source, key, f"must be a string (got {value!r})")
+        return value
+    if dataclasses.is_dataclass(tp):
+        return load_config(tp, value, source, key)
+    raise TypeError(f"unsupported config type {_type_name(tp)} at {key}")
+
+
+def _check(value, meta: dict, source: str, key: str) -> None:
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    if value is None:
+        return
+    if "choices" in meta and value not in meta["choices"]:
+        raise ConfigError(source, key, f"must be one of {', '.join(map(repr, meta['choices']))} (got {value!r})")
+    if "length" in meta and len(value) != meta["length"]:
+        raise ConfigError(source, key, f"must have {meta['length']} values (got {len(value)})")
+    values = value if isinstance(value, list) else [value]
+    for v in values:
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            continue
+        if "gt" in meta and not v > meta["gt"]:
+            raise ConfigError(source, key, f"must be greater than {meta['gt']}{unit} (got {v})")
+        if "ge" in meta and not v >= meta["ge"]:
+            raise ConfigError(source, key, f"must be at least {meta['ge']}{unit} (got {v})")
+        if "le" in meta and not v <= meta["le"]:
+            raise ConfigError(source, key, f"must be at most {meta['le']}{unit} (got {v})")
+        if "lt" in meta and not v < meta["lt"]:
+            raise ConfigError(source, key, f"must be less than {meta['lt']}{unit} (got {v})")
+
+
+def load_config(cls, data: Any, source: str, prefix: str = ""):
+    """Build dataclass ``cls`` from a TOML table, validating keys, types and ranges.
+
+    A class may define ``validate(self, source, prefix)`` for checks across fields.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(source, prefix, f"must be a table (got {data!r})")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise ConfigError(source, key, f"unknown key (known: {', '.join(sorted(fields))})")
+    kwargs = {}
+    for name, f in fields.items():
+        key = f"{prefix}.{name}" if prefix else name
+        if name in data:
+            value = _convert(data[name], hints[name], source, key)
+            _check(value, dict(f.metadata), source, key)
+            kwargs[name] = value
+        elif dataclasses.is_dataclass(hints[name]) and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            kwargs[name] = load_config(hints[name], {}, source, key)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(source, key, "is required")
+    obj = cls(**kwargs)
+    if hasattr(obj, "validate"):
+        obj.validate(source, prefix)
+    return obj
+
+
+def read_toml(path: Path) -> dict:
+    """Read a TOML file; a missing or malformed file is a ConfigError naming it."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(str(path), "", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(str(path), "", "is a directory, not a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(path), "", f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(str(path), "", "not a text file") from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``key.path=VALUE`` with TOML value syntax; a bare word is taken as a string."""
+    if "=" not in text:
+        raise ConfigError("--set", text, "expected key.path=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError("--set", text, "expected key.path=VALUE")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key, value
+
+
+def apply_overrides(data: dict, overrides: dict[str, Any], source: str) -> dict:
+    """Set dotted keys into a nested dict (a copy); tables on the way are created."""
+    out = _deepcopy(data)
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        node = out
+        for i, part in enumerate(parts[:-1]):
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise ConfigError(source, ".".join(parts[: i + 1]), f"is a value, cannot set {dotted}")
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def _deepcopy(d):
+    if isinstance(d, dict):
+        return {k: _deepcopy(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_deepcopy(v) for v in d]
+    return d
+
+
+def to_dict(obj) -> dict:
+    """A config as plain TOML-able data (None values dropped)."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if v is None:
+            continue
+        out[f.name] = _plain(v)
+    return out
+
+
+def _plain(v):
+    if dataclasses.is_dataclass(v):
+        return to_dict(v)
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def dumps_toml(data: dict, _table: str = "") -> str:
+    """Write nested dicts of TOML values as TOML text: non-empty dicts become [tables]."""
+    scalars = {k: v for k, v in data.items() if not (isinstance(v, dict) and v)}
+    tables = {k: v for k, v in data.items() if isinstance(v, dict) and v}
+    blocks = []
+    lines = [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
+    if _table and lines:
+        lines.insert(0, f"[{_table}]")
+    if lines:
+        blocks.append("\n".join(lines))
+    for k, v in tables.items():
+        blocks.append(dumps_toml(v, f"{_table}.{k}" if _table else k))
+    return "\n\n".join(b for b in blocks if b)

@@ -1,0 +1,138 @@
+"""The paper's controller: decoupled posture and trajectory control (paper Sec. III, Fig. 5).
+
+Per control tick, from sensor measurements only (this module imports nothing from MuJoCo):
+
+1. forward kinematics of the legs from the encoders (eq. 16), contact normals (Sec. III-D);
+2. measured and desired posture (Sec. IV), posture feedback p_dot = Kp (p_d - p) (eq. 19-20);
+   and, beyond the paper, contact keeping: the average-plane model sees three of the four contact
+   heights' modes (zg, phi, psi); the fourth, the diagonal twist, is left by eq. 19 to drift
+   after every twisted stretch of ground until two diagonal wheels carry the robot. With wheel
+   force sensors the diagonal load imbalance is fed back (``load_gain``), without them the
+   contacts can be pulled onto the average plane (``contact_gain``, off by default): the n row of
+   eq. 10 gets a right-hand side, orthogonal to zg, phi and psi;
+3. trajectory feedback v_t = Kt R_theta^T (u_d - u) (eq. 21-23);
+4. the operational velocity (eq. 24): omega = D (phi_dot, psi_dot, theta_dot) (eq. 17-18),
+   v = (Ry(psi) Rx(phi))^T (v_tx, v_ty, zg_dot), x_dot_i = p_dot[x_i];
+5. the inverse velocity model per leg (eq. 12-15): alpha_dot, beta_dot, omega, gamma;
+6. saturation: one common scale on every leg's (alpha_dot, beta_dot, omega) so that none exceeds
+   its actuator's speed limit; each leg's command keeps its direction and the legs stay consistent
+   with one rigid platform motion. The steering follows its eq. 15 angle through a servo.
+
+With ``controller.posture = false`` the legs are held at their nominal angles by a servo and the
+same trajectory control drives and steers the wheels: the baseline that shows what posture
+control buys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .inverse_velocity import inverse_velocity
+from .kinematics import RobotParams, decoupling_matrix, ground_angles, leg_kinematics, wheel_axle
+from .paths import ReferencePath
+from .posture import TWIST_MODE, Posture, desired_posture, estimate_normals, measure_posture, plane_residual, tilt_matrix, twist_load
+from .scenario import ControllerConfig
+from .sensors import Measurement
+from .trajectory import trajectory_feedback, wrap_angle
+
+
+@dataclass
+class ControlOutput:
+    """Actuator targets and what the controller computed on the way (for telemetry)."""
+
+    targets: np.ndarray  # (4, 4) per leg: alpha_dot, beta_dot, gamma_dot, omega (rad/s)
+    posture: Posture
+    desired: Posture
+    normals: np.ndarray  # (4, 3) in R
+    contacts: np.ndarray  # (4, 3) estimated contact points in R
+    gamma_target: np.ndarray  # (4,)
+    tracking_error: np.ndarray  # (3,) Delta zeta
+    reference: np.ndarray  # (3,) u_d
+    scale: float  # saturation scale applied (1: none)
+    extra: dict = field(default_factory=dict)
+
+
+class PaperController:
+    """Decoupled posture and trajectory controller of Grand et al. (ICRA 2004)."""
+
+    def __init__(self, params: RobotParams, cfg: ControllerConfig, path: ReferencePath, ctrl_dt: float):
+        self.params = params
+        self.cfg = cfg
+        self.path = path
+        self.ctrl_dt = ctrl_dt
+        home = leg_kinematics(params, params.home[:, 0], params.home[:, 1])
+        self.x_nominal = home.centre[:, 0].copy()
+        self.height = cfg.height if cfg.height is not None else float(-(home.centre[:, 2] - params.rw).mean())
+        self.kp = np.asarray(cfg.kp, float)
+        self.kt = np.asarray(cfg.kt, float)
+        self.gamma_target: np.ndarray | None = None
+        self.prev_slope: tuple[float, float] | None = None
+
+    def step(self, meas: Measurement) -> ControlOutput:
+        p, cfg = self.params, self.cfg
+        if self.gamma_target is None:
+            self.gamma_target = meas.gamma.copy()
+        legs = leg_kinematics(p, meas.alpha, meas.beta)
+        sigma = wheel_axle(legs, p, meas.gamma)
+        normals = estimate_normals(p, legs, meas.phi, meas.psi, cfg.normals, meas.forces, sigma)
+        posture, points = measure_posture(p, legs, normals, meas.phi, meas.psi)
+        desired = desired_posture(p, legs, points, posture, self.height, self.x_nominal, cfg.desired_posture)
+
+        u = np.array([meas.x, meas.y, meas.theta])
+        u_d, u_d_dot = self.path.sample(meas.time)
+        vt, err = trajectory_feedback(u, u_d, u_d_dot, self.kt, cfg.feedforward_path)
+
+        tilt = tilt_matrix(meas.phi, meas.psi)
+        if cfg.posture:
+            p_dot = self.kp * (desired.vector() - posture.vector())  # eq. 19
+            if cfg.feedforward_slope:
+                p_dot[:2] += self._slope_rate(normals[0], tilt)
+            rates = np.array([p_dot[0], p_dot[1], vt[2]])
+            v = tilt.T @ np.array([vt[0], vt[1], p_dot[2]])  # zg_dot ~ v_z (eq. 20)
+            x_dot, leg_rates = p_dot[3:], None
+            normal_rate = self._contact_keeping(points, normals, meas.forces)
+        else:
+            rates = np.array([0.0, 0.0, vt[2]])
+            v = tilt.T @ np.array([vt[0], vt[1], 0.0])
+            hold = cfg.hold_gain * (p.home - np.stack([meas.alpha, meas.beta], -1))
+            x_dot, leg_rates, normal_rate = None, hold, None
+        w = decoupling_matrix(meas.phi, meas.psi) @ rates  # eq. 17-18, 24
+        sol = inverse_velocity(p, legs, normals, v, w, x_dot, self.gamma_target, cfg.min_contact_speed, leg_rates,
+                               normal_rate)
+        self.gamma_target = sol.gamma
+
+        cmd = np.stack([sol.alpha_dot, sol.beta_dot, sol.omega], -1)
+        limits = p.speed_limit[:, [0, 1, 3]]
+        scale = float(min(1.0, np.min(limits / np.maximum(np.abs(cmd), 1e-12))))
+        cmd *= scale
+        gamma_dot = np.clip(cfg.steer_gain * wrap_angle(sol.gamma - meas.gamma), -p.speed_limit[:, 2], p.speed_limit[:, 2])
+        targets = np.stack([cmd[:, 0], cmd[:, 1], gamma_dot, cmd[:, 2]], -1)
+        return ControlOutput(targets, posture, desired, normals, points, sol.gamma.copy(), err, u_d, scale)
+
+    def _contact_keeping(self, points: np.ndarray, normals: np.ndarray, forces: np.ndarray | None) -> np.ndarray | None:
+        """Normal speeds (m/s) of the contacts that keep all four wheels on the ground.
+
+        With wheel force sensors: the overloaded diagonal retracts and the other extends, in
+        proportion to the diagonal load imbalance (``load_gain``, m/s per unit imbalance): the
+        paper's future work, valid on twisted ground too. Without: each contact is pulled back
+        onto the average plane (``contact_gain``), right on planar ground, wrong on twisted.
+        """
+        cfg = self.cfg
+        rate = np.zeros(4)
+        if forces is not None and cfg.load_gain > 0:
+            rate += cfg.load_gain * twist_load(forces, normals) * TWIST_MODE * 2.0
+        if cfg.contact_gain > 0:
+            rate -= cfg.contact_gain * plane_residual(points, normals)
+        return rate if np.any(rate) else None
+
+    def _slope_rate(self, normal: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        """Feedforward (beyond the paper): the rate of the ground's roll and pitch from the contact plane."""
+        pitch, roll = ground_angles(tilt @ normal)  # ground normal in the yaw-aligned world frame
+        slope = (float(roll), float(pitch))
+        prev, self.prev_slope = self.prev_slope, slope
+        if prev is None:
+            return np.zeros(2)
+        # keeping the platform level while the ground turns needs the legs to counter-rotate
+        return -np.array([slope[0] - prev[0], slope[1] - prev[1]]) / self.ctrl_dt

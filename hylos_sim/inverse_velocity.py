@@ -1,0 +1,133 @@
+"""The inverse velocity model of Hylos (paper eq. 9-15), solved per leg without circularity.
+
+Given the platform twist (v, omega) in R, each leg's wheelbase rate x_dot_i and the contact
+normal n_i, find the joint rates (alpha_dot, beta_dot, omega_i) and steering angle gamma_i for
+which the wheel rolls without slipping: the velocity of the wheel's material point at the
+contact is zero (eq. 3-4).
+
+Solve order (see shared/design/paper-notes.md):
+
+1. The n row (contact kept) and the wheelbase row (eq. 12, x_dot_i = j_i . q_dot_i) involve only
+   alpha_dot and beta_dot: a 2 x 2 system, damped near the stretched-leg singularity.
+2. V = v + omega x r_i + alpha_dot (y x a_i) + beta_dot (y x b_i): the contact point's velocity
+   that the wheel must cancel.
+3. The steering turns the axle sigma_i perpendicular to V: the non-holonomic constraint (eq. 11),
+   whose closed form is eq. 15 (tan gamma = V'_y / V'_x in the steering frame).
+4. omega_i = (sigma_i x n_i) . V / (rw |sigma_i x n_i|^2): the t row (eq. 10).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import LegState, RobotParams, cross, leg_jacobian, wheel_axle
+
+SINGULAR_DET = 1e-4  # m^2: |det| of the 2 x 2 leg system below which it is damped
+DAMPING = 1e-2  # m: damping of the least-squares solve near the singularity
+
+
+@dataclass
+class LegRates:
+    alpha_dot: np.ndarray  # (4,) rad/s
+    beta_dot: np.ndarray  # (4,) rad/s
+    omega: np.ndarray  # (4,) rad/s wheel rate
+    gamma: np.ndarray  # (4,) rad steering angle to hold
+    contact_velocity: np.ndarray  # (4, 3) V: contact velocity without wheel spin, tangential part
+
+
+def wheelbase_jacobian(state: LegState) -> np.ndarray:
+    """j_i of eq. 12: d(x_i)/d(alpha, beta), the x rate in R of the wheel centre, shape (4, 2).
+
+    The contact point is C_i - rw n_i with n_i held, so its x rate is the wheel centre's.
+    (As printed, eq. 12 uses cosines: that measures alpha from the vertical.)
+    """
+    da = cross(state.axis, state.centre - state.hip)
+    db = cross(state.axis, state.centre - state.knee)
+    return np.stack([da[:, 0], db[:, 0]], axis=-1)
+
+
+def solve_leg_rates(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve the per-leg 2 x 2 systems A (4, 2, 2) x = b (4, 2); damped least squares near singular."""
+    det = np.linalg.det(A)
+    x = np.empty_like(b)
+    for i in range(A.shape[0]):
+        if abs(det[i]) > SINGULAR_DET:
+            x[i] = np.linalg.solve(A[i], b[i])
+        else:
+            At = A[i].T
+            x[i] = np.linalg.solve(At @ A[i] + DAMPING**2 * np.eye(2), At @ b[i])
+    return x
+
+
+def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_prev: np.ndarray,
+                   min_speed: float) -> np.ndarray:
+    """Eq. 11 / 15: the steering angle that turns the axle perpendicular to V.
+
+    Of the two solutions gamma* and gamma* + pi, the one nearest the
+    previous angle within the joint range (no 180 degree flips: the wheel rate changes sign
+    instead). Where |V| < ``min_speed`` the previous angle is kept.
+    """
+    # V in the steering body frame (before gamma): the axle there is (-sin g, cos g, 0) for axis z
+    Vs = np.einsum("lji,lj->li", state.steer_rot, V)
+    gamma = np.array(gamma_prev, float, copy=True)
+    lo, hi = params.joint_range[:, 2, 0], params.joint_range[:, 2, 1]
+    for i in range(4):
+        ax = params.steer_axis[i]
+        # heading direction in the steering frame at gamma: R(ax, gamma) @ (axle x ax)
+        h0 = cross(params.wheel_axis[i], ax)
+        h1 = cross(ax, h0)
+        vx, vy = Vs[i] @ h0, Vs[i] @ h1
+        if np.hypot(vx, vy) < min_speed:
+            continue
+        base = np.arctan2(vy, vx)
+        cands = base + np.pi * np.arange(-3, 4)
+        ok = cands[(cands >= lo[i]) & (cands <= hi[i])]
+        if ok.size == 0:
+            ok = np.clip(cands, lo[i], hi[i])
+        gamma[i] = ok[np.argmin(np.abs(ok - gamma_prev[i]))]
+    return gamma
+
+
+def wheel_rate(state: LegState, params: RobotParams, gamma: np.ndarray, normals: np.ndarray,
+               V: np.ndarray) -> np.ndarray:
+    """omega_i from the t row of eq. 10: rw omega_i (sigma_i x n_i) cancels V along t."""
+    sigma = wheel_axle(state, params, gamma)
+    sxn = cross(sigma, normals)
+    return np.einsum("li,li->l", sxn, V) / (params.rw * np.maximum(np.einsum("li,li->l", sxn, sxn), 1e-9))
+
+
+def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, v: np.ndarray,
+                     w: np.ndarray, x_dot: np.ndarray | None, gamma_prev: np.ndarray,
+                     min_speed: float = 1e-3, leg_rates: np.ndarray | None = None,
+                     normal_rate: np.ndarray | None = None) -> LegRates:
+    """Joint rates for platform twist (v, w) in R and wheelbase rates ``x_dot`` (eq. 12-15).
+
+    ``leg_rates`` (4, 2), when given, fixes (alpha_dot, beta_dot) instead of solving for them (the
+    legs held by their own servo, posture control off); the wheels and steering then cancel the
+    tangential part of the resulting contact velocity. ``normal_rate`` (4,), when given, asks each
+    contact point to move along its normal at that speed (m/s) instead of zero: the n row of
+    eq. 10 with a right-hand side, used to bring the contacts back onto one plane.
+    """
+    n = np.asarray(normals, float)
+    points = state.centre - params.rw[:, None] * n
+    base = v[None, :] + cross(w[None, :], points)  # v + omega x r_i
+    sigma0 = wheel_axle(state, params, gamma_prev)
+    J = leg_jacobian(state, params, sigma0, points)
+    if leg_rates is None:
+        jx = wheelbase_jacobian(state)
+        A = np.stack([np.stack([np.einsum("li,li->l", n, J[:, :, 0]), np.einsum("li,li->l", n, J[:, :, 1])], -1), jx], 1)
+        rhs_n = -np.einsum("li,li->l", n, base)
+        if normal_rate is not None:
+            rhs_n = rhs_n + np.asarray(normal_rate, float)
+        b = np.stack([rhs_n, np.asarray(x_dot, float)], -1)
+        ab = solve_leg_rates(A, b)
+    else:
+        ab = np.asarray(leg_rates, float)
+    V = base + ab[:, 0, None] * J[:, :, 0] + ab[:, 1, None] * J[:, :, 1]
+    V = V - np.einsum("li,li->l", V, n)[:, None] * n  # tangential part (zero normal part when solved)
+    gamma = steering_angle(state, params, V, gamma_prev, min_speed)
+    omega = wheel_rate(state, params, gamma, n, V)
+    return LegRates(ab[:, 0], ab[:, 1], omega, gamma, V)
+

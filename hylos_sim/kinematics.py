@@ -1,0 +1,244 @@
+"""Kinematics of Hylos in the platform frame R = (G, x forward, y left, z up). Plain numpy.
+
+Parameters come from the compiled MuJoCo model (:func:`hylos_sim.model.robot_params`);
+nothing here imports MuJoCo. Arrays over legs have the leg as first axis, in the order
+``LEGS``. Angles in radians, lengths in metres.
+
+Paper equations: leg forward kinematics (eq. 16, mirrored for the rear legs as a whole),
+contact frames (Sec. II-B), locomotion matrix L_i (eq. 5-6, from eq. 4), leg Jacobian J_i
+(eq. 8-10, exact columns), the platform attitude and the decoupling matrix D (eq. 17-18).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+LEGS = ("fl", "fr", "rl", "rr")
+JOINTS = ("alpha", "beta", "gamma", "omega")
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Geometry, limits and masses of the robot, as read from ``models/hylos.xml``.
+
+    Per leg i (first axis): ``hip`` (4, 3) hip position in R; ``axis`` (4, 3) the hip and knee
+    axis in R (+y front, -y rear); ``knee_offset`` (4, 3) knee position in the thigh frame;
+    ``wheel_offset`` (4, 3) wheel centre in the shank frame; ``steer_rot`` (4, 3, 3) the
+    steering body's orientation in the shank frame; ``steer_axis`` (4, 3) and ``wheel_axis``
+    (4, 3) joint axes in their own bodies; ``rw`` (4,) wheel radius.
+    """
+
+    hip: np.ndarray
+    axis: np.ndarray
+    knee_offset: np.ndarray
+    wheel_offset: np.ndarray
+    steer_rot: np.ndarray
+    steer_axis: np.ndarray
+    wheel_axis: np.ndarray
+    rw: np.ndarray
+    joint_range: np.ndarray  # (4, 3, 2) alpha, beta, gamma ranges
+    speed_limit: np.ndarray  # (4, 4) alpha, beta, gamma, omega speed limits (rad/s)
+    home: np.ndarray  # (4, 2) home alpha, beta
+    # masses: platform (mass, com in R); per leg thigh, shank, wheel assembly (mass, com local)
+    platform_mass: float
+    platform_com: np.ndarray
+    link_mass: np.ndarray  # (4, 3): thigh, shank, steer + wheel
+    link_com: np.ndarray  # (4, 3, 3): com in thigh frame, shank frame, steer frame
+
+    @property
+    def total_mass(self) -> float:
+        return float(self.platform_mass + self.link_mass.sum())
+
+    @property
+    def l1(self) -> np.ndarray:
+        return np.linalg.norm(self.knee_offset, axis=-1)
+
+    @property
+    def l2(self) -> np.ndarray:
+        return np.linalg.norm(self.wheel_offset, axis=-1)
+
+
+def cross(a, b) -> np.ndarray:
+    """a x b over the last axis of (..., 3) arrays; several times faster than np.cross on small arrays."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def skew(a: np.ndarray) -> np.ndarray:
+    """The cross-product matrix [a]x, with [a]x b = a x b (the paper's S(a) is its transpose)."""
+    a = np.asarray(a, float)
+    z = np.zeros_like(a[..., 0])
+    return np.stack([np.stack([z, -a[..., 2], a[..., 1]], -1),
+                     np.stack([a[..., 2], z, -a[..., 0]], -1),
+                     np.stack([-a[..., 1], a[..., 0], z], -1)], -2)
+
+
+def axis_rotation(axis: np.ndarray, angle) -> np.ndarray:
+    """Rotation matrices about unit ``axis`` (..., 3) by ``angle`` (...) (Rodrigues)."""
+    axis = np.asarray(axis, float)
+    angle = np.asarray(angle, float)[..., None, None]
+    k = skew(axis)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def rot_x(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def attitude(theta: float, psi: float, phi: float) -> np.ndarray:
+    """Platform orientation R = Rz(theta) Ry(psi) Rx(phi): yaw theta, pitch psi, roll phi (Sec. II)."""
+    return rot_z(theta) @ rot_y(psi) @ rot_x(phi)
+
+
+def euler_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
+    """(theta, psi, phi) = yaw, pitch, roll of R = Rz Ry Rx."""
+    psi = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+    theta = float(np.arctan2(R[1, 0], R[0, 0]))
+    phi = float(np.arctan2(R[2, 1], R[2, 2]))
+    return theta, psi, phi
+
+
+def decoupling_matrix(phi: float, psi: float) -> np.ndarray:
+    """D of eq. 17-18 (angular block): platform angular velocity in R from Euler rates.
+
+    ``omega = D @ (phi_dot, psi_dot, theta_dot)`` with
+    omega_x = phi_dot - theta_dot sin(psi), omega_y = psi_dot cos(phi) + theta_dot cos(psi) sin(phi),
+    omega_z = theta_dot cos(psi) cos(phi) - psi_dot sin(phi).
+    """
+    sf, cf, sp, cp = np.sin(phi), np.cos(phi), np.sin(psi), np.cos(psi)
+    return np.array([[1.0, 0.0, -sp], [0.0, cf, cp * sf], [0.0, -sf, cp * cf]])
+
+
+@dataclass
+class LegState:
+    """Forward kinematics of all four legs at one configuration (all vectors in R)."""
+
+    hip: np.ndarray  # (4, 3)
+    knee: np.ndarray  # (4, 3)
+    centre: np.ndarray  # (4, 3) wheel centre
+    thigh_rot: np.ndarray  # (4, 3, 3)
+    shank_rot: np.ndarray  # (4, 3, 3)
+    steer_rot: np.ndarray  # (4, 3, 3) steering body, before gamma
+    axis: np.ndarray  # (4, 3) hip and knee axis
+    mu: np.ndarray  # (4, 3) steering axis
+
+
+def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> LegState:
+    """Leg forward kinematics (eq. 16), exact and mirrored for the rear legs.
+
+    For the model's legs (hip axis +y front, -y rear) the wheel centre is
+    x_i = +-(lx + l1 cos(alpha) + l2 cos(alpha + beta)), z_i = -(l1 sin(alpha) + l2 sin(alpha + beta)):
+    the mirroring sign applies to the whole x expression; the contact point is rw below along n.
+    """
+    alpha = np.asarray(alpha, float)
+    beta = np.asarray(beta, float)
+    thigh = axis_rotation(params.axis, alpha)
+    shank = axis_rotation(params.axis, alpha + beta)
+    knee = params.hip + np.einsum("lij,lj->li", thigh, params.knee_offset)
+    centre = knee + np.einsum("lij,lj->li", shank, params.wheel_offset)
+    steer = shank @ params.steer_rot
+    mu = np.einsum("lij,lj->li", steer, params.steer_axis)
+    return LegState(params.hip, knee, centre, thigh, shank, steer, params.axis, mu)
+
+
+def wheel_axle(state: LegState, params: RobotParams, gamma: np.ndarray) -> np.ndarray:
+    """Axle unit vectors sigma_i in R after steering by gamma (rotation about mu_i)."""
+    rot = axis_rotation(params.steer_axis, gamma)
+    return np.einsum("lij,ljk,lk->li", state.steer_rot, rot, params.wheel_axis)
+
+
+def contact_points(state: LegState, params: RobotParams, normals: np.ndarray) -> np.ndarray:
+    """Contact points P_i = C_i - rw n_i (exact for the model's spherical wheel collision)."""
+    return state.centre - params.rw[:, None] * np.asarray(normals, float)
+
+
+def contact_frames(normals: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Contact frames (t, l, n) per leg, shape (4, 3, 3) rows t, l, n (Sec. II-B).
+
+    t = sigma x n / |sigma x n| (rolling direction), l = n x t (along the axle when sigma is in
+    the tangent plane).
+    """
+    n = np.asarray(normals, float)
+    t = cross(sigma, n)
+    t = t / np.linalg.norm(t, axis=-1, keepdims=True)
+    l = cross(n, t)
+    return np.stack([t, l, n], axis=1)
+
+
+def leg_jacobian(state: LegState, params: RobotParams, sigma: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Columns of v(P_i/R) per joint rate (alpha, beta, gamma, omega), shape (4, 3, 4) (eq. 8).
+
+    Each column is the joint axis crossed with the vector from the axis to the point:
+    y x a_i, y x b_i, mu_i x c_i, sigma_i x d_i.
+    """
+    cols = [cross(state.axis, points - state.hip),
+            cross(state.axis, points - state.knee),
+            cross(state.mu, points - state.centre),
+            cross(sigma, points - state.centre)]
+    return np.stack(cols, axis=-1)
+
+
+def locomotion_matrix(points: np.ndarray, frames: np.ndarray | None = None) -> np.ndarray:
+    """L_i of eq. 5-6, derived from eq. 4: -(v + omega x r_i) = v(P_i/R).
+
+    ``L_i @ (v, omega) = -(v + omega x r_i) = -(I, -[r_i]x) (v, omega)``, projected on the contact
+    frame when ``frames`` (4, 3, 3) is given. Shape (4, 3, 6).
+    """
+    r = np.asarray(points, float)
+    L = -np.concatenate([np.broadcast_to(np.eye(3), r.shape[:-1] + (3, 3)), -skew(r)], axis=-1)
+    if frames is not None:
+        L = frames @ L
+    return L
+
+
+def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """Unit normal of the least-squares plane through ``points`` (k, 3) (Sec. III-D, Fig. 2).
+
+    Oriented so that n . up > 0 (``up`` defaults to +z of the points' frame).
+    """
+    p = np.asarray(points, float)
+    centred = p - p.mean(axis=0)
+    n = np.linalg.svd(centred)[2][-1]
+    up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float)
+    return n if n @ up >= 0 else -n
+
+
+def centre_of_mass(params: RobotParams, state: LegState) -> np.ndarray:
+    """The whole robot's centre of mass in R at this leg configuration."""
+    thigh = state.hip + np.einsum("lij,lj->li", state.thigh_rot, params.link_com[:, 0])
+    shank = state.knee + np.einsum("lij,lj->li", state.shank_rot, params.link_com[:, 1])
+    wheel = state.centre + np.einsum("lij,lj->li", state.steer_rot, params.link_com[:, 2])
+    m = params.link_mass
+    total = params.platform_mass * params.platform_com + (m[:, 0, None] * thigh + m[:, 1, None] * shank + m[:, 2, None] * wheel).sum(0)
+    return total / params.total_mass
+
+
+def ground_angles(normal: np.ndarray, yaw=0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(pitch, roll) that a platform parallel to the plane of ``normal`` (world, (..., 3)) takes at ``yaw``.
+
+    Inverts Ry(psi) Rx(phi) e_z = (sin psi cos phi, -sin phi, cos psi cos phi) after removing the yaw:
+    psi = atan2(n_x, n_z), phi = asin(-n_y).
+    """
+    n = np.asarray(normal, float)
+    c, s = np.cos(yaw), np.sin(yaw)
+    nx = c * n[..., 0] + s * n[..., 1]
+    ny = -s * n[..., 0] + c * n[..., 1]
+    nz = n[..., 2]
+    norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+    return np.arctan2(nx, nz), np.arcsin(np.clip(-ny / norm, -1.0, 1.0))

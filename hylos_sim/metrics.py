@@ -1,0 +1,200 @@
+"""Metrics of a run, from ground truth (never from what the controller measured).
+
+Errors count from ``bounds.settle_time`` on. The desired attitude is level (phi = psi = 0,
+paper Sec. IV), so the pitch and roll errors are the true pitch and roll. The ground slope is
+the plane through the ground under the four wheels, as the paper's Fig. 8-9 draw it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .kinematics import ground_angles
+from .posture import force_angle_margin
+from .trajectory import wrap_angle
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+GRAVITY = 9.81
+
+# name -> (unit, one-line description)
+METRICS = {
+    "pitch_error_max_deg": ("deg", "largest |pitch error| after the settle time"),
+    "pitch_error_rms_deg": ("deg", "RMS pitch error after the settle time"),
+    "roll_error_max_deg": ("deg", "largest |roll error| after the settle time"),
+    "roll_error_rms_deg": ("deg", "RMS roll error after the settle time"),
+    "ground_pitch_max_deg": ("deg", "steepest ground pitch under the robot"),
+    "ground_roll_max_deg": ("deg", "steepest ground roll under the robot"),
+    "tilt_ratio": ("", "largest platform tilt over steepest ground incline (0 on flat ground)"),
+    "cross_track_max_m": ("m", "largest distance from the reference path"),
+    "cross_track_rms_m": ("m", "RMS distance from the reference path"),
+    "heading_error_max_deg": ("deg", "largest |theta_d - theta|"),
+    "final_distance_m": ("m", "distance from the path's end at the end of the run"),
+    "distance_m": ("m", "horizontal distance travelled"),
+    "slip_max_mps": ("m/s", "largest speed of a wheel's material point at its contact"),
+    "slip_rms_mps": ("m/s", "RMS contact slip speed"),
+    "normal_force_min_n": ("N", "smallest wheel normal force"),
+    "airborne_time_s": ("s", "time with at least one wheel off the ground"),
+    "stability_margin_min": ("N m", "smallest force-angle stability margin"),
+    "energy_j": ("J", "actuator energy, integral of sum |force x speed|"),
+    "sim_time_s": ("s", "simulated time reached"),
+}
+METRIC_NAMES = tuple(METRICS)
+
+
+@dataclass
+class Series:
+    """A metric's time series after the settle time, for locating when a bound broke."""
+
+    time: np.ndarray
+    value: np.ndarray
+
+
+def platform_angles(xmat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(theta, psi, phi) = yaw, pitch, roll of R = Rz Ry Rx, vectorised over (n, 3, 3)."""
+    psi = np.arcsin(np.clip(-xmat[:, 2, 0], -1.0, 1.0))
+    theta = np.arctan2(xmat[:, 1, 0], xmat[:, 0, 0])
+    phi = np.arctan2(xmat[:, 2, 1], xmat[:, 2, 2])
+    return theta, psi, phi
+
+
+def ground_slope(terrain, wheel_pos: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ground (pitch, roll) under the robot: the plane through the ground below the wheel centres."""
+    x, y = wheel_pos[..., 0], wheel_pos[..., 1]
+    z = terrain.height(x, y)
+    A = np.stack([x, y, np.ones_like(x)], axis=-1)  # (n, 4, 3)
+    coef = np.einsum("nij,nj->ni", np.linalg.pinv(A), z)
+    normal = np.stack([-coef[:, 0], -coef[:, 1], np.ones(len(coef))], axis=-1)
+    return ground_angles(normal, yaw)
+
+
+def traces(sim: "Simulation") -> dict[str, np.ndarray]:
+    """Ground-truth traces at the sample rate (radians, metres, seconds)."""
+    log = sim.truth
+    t = log.view("time")
+    theta, psi, phi = platform_angles(log.view("xmat"))
+    gpsi, gphi = ground_slope(sim.terrain, log.view("wheel_pos"), theta)
+    pos = log.view("qpos")[:, sim.idx.root_qpos: sim.idx.root_qpos + 3]
+    return {"time": t, "pitch": psi, "roll": phi, "yaw": theta, "ground_pitch": gpsi, "ground_roll": gphi,
+            "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2]}
+
+
+def _max(a) -> float:
+    return float(np.max(a)) if len(a) else 0.0
+
+
+def _rms(a) -> float:
+    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else 0.0
+
+
+def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Series]]:
+    tr = traces(sim)
+    log = sim.truth
+    t = tr["time"]
+    settle = sim.scenario.bounds.settle_time
+    after = t >= settle
+    ta = t[after]
+    m: dict[str, float] = {}
+    s: dict[str, Series] = {}
+
+    pitch, roll = np.degrees(np.abs(tr["pitch"][after])), np.degrees(np.abs(tr["roll"][after]))
+    m["pitch_error_max_deg"], m["pitch_error_rms_deg"] = _max(pitch), _rms(pitch)
+    m["roll_error_max_deg"], m["roll_error_rms_deg"] = _max(roll), _rms(roll)
+    s["pitch_error_max_deg"], s["roll_error_max_deg"] = Series(ta, pitch), Series(ta, roll)
+    s["pitch_error_rms_deg"], s["roll_error_rms_deg"] = Series(ta, pitch), Series(ta, roll)
+    gp, gr = np.degrees(np.abs(tr["ground_pitch"][after])), np.degrees(np.abs(tr["ground_roll"][after]))
+    m["ground_pitch_max_deg"], m["ground_roll_max_deg"] = _max(gp), _max(gr)
+    steepest = max(m["ground_pitch_max_deg"], m["ground_roll_max_deg"])
+    tilt = max(m["pitch_error_max_deg"], m["roll_error_max_deg"])
+    m["tilt_ratio"] = tilt / steepest if steepest > 0.5 else 0.0
+
+    path = sim.path
+    xt = path.cross_track(tr["x"][after], tr["y"][after]) if after.any() else np.zeros(0)
+    m["cross_track_max_m"], m["cross_track_rms_m"] = _max(xt), _rms(xt)
+    s["cross_track_max_m"] = s["cross_track_rms_m"] = Series(ta, xt)
+    theta_d = np.interp(ta, path.t, path.theta)
+    head = np.degrees(np.abs(wrap_angle(theta_d - tr["yaw"][after])))
+    m["heading_error_max_deg"] = _max(head)
+    s["heading_error_max_deg"] = Series(ta, head)
+    m["final_distance_m"] = float(np.hypot(tr["x"][-1] - path.x[-1], tr["y"][-1] - path.y[-1]))
+    m["distance_m"] = float(np.sum(np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))))
+
+    slip = log.view("slip")[after]
+    contact = np.isfinite(slip)
+    m["slip_max_mps"] = _max(slip[contact])
+    m["slip_rms_mps"] = _rms(slip[contact])
+    s["slip_max_mps"] = Series(ta, np.nanmax(np.where(contact, slip, 0.0), axis=1) if len(ta) else np.zeros(0))
+    fn = log.view("normal_force")[after]
+    m["normal_force_min_n"] = float(np.min(fn)) if len(fn) else 0.0
+    s["normal_force_min_n"] = Series(ta, fn.min(axis=1) if len(fn) else np.zeros(0))
+    dt = 1.0 / sim.scenario.run.sample_rate
+    m["airborne_time_s"] = float(np.sum(np.any(fn <= 0.0, axis=1)) * dt)
+    s["airborne_time_s"] = Series(ta, np.cumsum(np.any(fn <= 0.0, axis=1)) * dt)
+
+    margin_t, margin = stability_margins(sim, after)
+    m["stability_margin_min"] = float(np.min(margin)) if len(margin) else 0.0
+    s["stability_margin_min"] = Series(margin_t, margin)
+    m["energy_j"] = float(np.sum(log.view("power")) * dt)
+    m["sim_time_s"] = float(t[-1]) if len(t) else 0.0
+    return m, s
+
+
+def stability_margins(sim: "Simulation", after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """True force-angle margin under gravity, evaluated at the control rate."""
+    log = sim.truth
+    every = max(1, int(round(sim.scenario.run.sample_rate / sim.scenario.run.control_rate)))
+    rows = np.flatnonzero(after)[::every]
+    wp = log.view("wheel_pos")
+    ground = wp.copy()
+    ground[..., 2] = sim.terrain.height(wp[..., 0], wp[..., 1])
+    force = np.array([0.0, 0.0, -GRAVITY * sim.params.total_mass])
+    com = log.view("com")
+    out = np.array([force_angle_margin(ground[k], com[k], force) for k in rows])
+    return log.view("time")[rows], out
+
+
+def compute_metrics(sim: "Simulation") -> dict[str, float]:
+    return compute_series(sim)[0]
+
+
+@dataclass
+class BoundFailure:
+    name: str
+    kind: str  # 'max' or 'min'
+    bound: float
+    value: float
+    time: float | None  # when the series first crossed the bound (None: a whole-run figure)
+
+    def __str__(self) -> str:
+        when = f" at t = {self.time:.2f} s" if self.time is not None else " over the run"
+        op = "above the max" if self.kind == "max" else "below the min"
+        return f"{self.name} = {self.value:.4g} {op} {self.bound:g}{when}"
+
+
+WHOLE_RUN = {"pitch_error_rms_deg", "roll_error_rms_deg", "cross_track_rms_m", "slip_rms_mps", "tilt_ratio",
+             "final_distance_m", "distance_m", "energy_j", "ground_pitch_max_deg", "ground_roll_max_deg", "sim_time_s",
+             "airborne_time_s"}
+
+
+def check_bounds(metrics: dict[str, float], series: dict[str, Series], bmax: dict[str, float],
+                 bmin: dict[str, float]) -> list[BoundFailure]:
+    """Bounds that a run broke, each with the value and the time it first broke."""
+    out = []
+    for kind, table in (("max", bmax), ("min", bmin)):
+        for name, bound in table.items():
+            value = metrics[name]
+            broken = value > bound if kind == "max" else value < bound
+            if not broken:
+                continue
+            when = None
+            ser = series.get(name)
+            if ser is not None and name not in WHOLE_RUN and len(ser.time):
+                crossed = ser.value > bound if kind == "max" else ser.value < bound
+                if crossed.any():
+                    when = float(ser.time[int(np.argmax(crossed))])
+            out.append(BoundFailure(name, kind, bound, value, when))
+    return out

@@ -1,0 +1,147 @@
+"""The MuJoCo side of the robot: build the scenario's model and read RobotParams from it.
+
+``models/hylos.xml`` is the one source of truth for geometry, masses and limits; the
+controller's kinematic parameters are read here from the compiled model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .kinematics import JOINTS, LEGS, RobotParams, attitude, leg_kinematics
+from .terrain import Terrain
+
+MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
+ROBOT_XML = MODEL_DIR / "hylos.xml"
+SCENE_XML = MODEL_DIR / "scene.xml"
+
+
+def joint_names() -> list[str]:
+    """The 16 actuated joints in actuator order: fl_alpha, fl_beta, fl_gamma, fl_omega, fr_..."""
+    return [f"{leg}_{j}" for leg in LEGS for j in JOINTS]
+
+
+def build_model(terrain: Terrain | None, physics_dt: float) -> mujoco.MjModel:
+    """Compile the robot on ``terrain`` (None: the flat floor of scene.xml)."""
+    if terrain is None:
+        spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+    else:
+        spec = mujoco.MjSpec.from_file(str(ROBOT_XML))
+        terrain.add_to_spec(spec)
+        spec.worldbody.add_light(pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    spec.option.timestep = physics_dt
+    return spec.compile()
+
+
+def _quat_to_mat(q) -> np.ndarray:
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(q, float))
+    return mat.reshape(3, 3)
+
+
+def robot_params(m: mujoco.MjModel) -> RobotParams:
+    """Kinematic, limit and mass parameters of the legs, read from the compiled model."""
+    def body(name):
+        return m.body(name)
+
+    hip, axis, knee_off, wheel_off, steer_rot, steer_axis, wheel_axis = ([] for _ in range(7))
+    rw, ranges, limits, home, link_mass, link_com = ([] for _ in range(6))
+    key = m.key("home")
+    for leg in LEGS:
+        thigh, shank, steer, wheel = (body(f"{leg}_{b}") for b in ("thigh", "shank", "steer", "wheel"))
+        for b in (thigh, shank):
+            if not np.allclose(b.quat, [1, 0, 0, 0]):
+                raise ValueError(f"{b.name}: thigh and shank frames must be aligned with the platform at zero angle")
+        if not (np.allclose(wheel.pos, 0) and np.allclose(wheel.quat, [1, 0, 0, 0])):
+            raise ValueError(f"{leg}_wheel must sit at the steering body's origin (the steering axis passes the wheel centre)")
+        ja = m.joint(f"{leg}_alpha")
+        if not np.allclose(m.joint(f"{leg}_beta").axis, ja.axis):
+            raise ValueError(f"{leg}: hip and knee axes must be parallel")
+        hip.append(thigh.pos.copy())
+        axis.append(ja.axis.copy())
+        knee_off.append(shank.pos.copy())
+        wheel_off.append(steer.pos.copy())
+        steer_rot.append(_quat_to_mat(steer.quat))
+        steer_axis.append(m.joint(f"{leg}_gamma").axis.copy())
+        wheel_axis.append(m.joint(f"{leg}_omega").axis.copy())
+        geom = m.geom(f"{leg}_wheel_collision")
+        if geom.type[0] != mujoco.mjtGeom.mjGEOM_SPHERE:
+            raise ValueError(f"{leg}_wheel_collision must be a sphere: the kinematics put the contact at C - rw n")
+        rw.append(float(geom.size[0]))
+        ranges.append([m.joint(f"{leg}_{j}").range.copy() for j in ("alpha", "beta", "gamma")])
+        limits.append([float(m.actuator(f"{leg}_{j}").ctrlrange[1]) for j in JOINTS])
+        home.append([key.qpos[m.joint(f"{leg}_{j}").qposadr[0]] for j in ("alpha", "beta")])
+        link_mass.append([thigh.mass[0], shank.mass[0], steer.mass[0] + wheel.mass[0]])
+        wheel_com = (steer.mass[0] * steer.ipos + wheel.mass[0] * wheel.ipos) / (steer.mass[0] + wheel.mass[0])
+        link_com.append([thigh.ipos.copy(), shank.ipos.copy(), wheel_com])
+    platform = body("platform")
+    arr = np.asarray
+    return RobotParams(
+        hip=arr(hip), axis=arr(axis), knee_offset=arr(knee_off), wheel_offset=arr(wheel_off),
+        steer_rot=arr(steer_rot), steer_axis=arr(steer_axis), wheel_axis=arr(wheel_axis), rw=arr(rw),
+        joint_range=arr(ranges), speed_limit=arr(limits), home=arr(home),
+        platform_mass=float(platform.mass[0]), platform_com=platform.ipos.copy(),
+        link_mass=arr(link_mass), link_com=arr(link_com),
+    )
+
+
+class Indices:
+    """qpos / qvel / ctrl / sensor addresses of the robot in a compiled model."""
+
+    def __init__(self, m: mujoco.MjModel):
+        names = joint_names()
+        self.qpos = np.array([m.joint(n).qposadr[0] for n in names])
+        self.qvel = np.array([m.joint(n).dofadr[0] for n in names])
+        self.ctrl = np.array([m.actuator(n).id for n in names])
+        self.encoder = np.array([m.sensor(f"{n}_pos").adr[0] for n in names])
+        self.acc = int(m.sensor("imu_acc").adr[0])
+        self.gyro = int(m.sensor("imu_gyro").adr[0])
+        self.platform = int(m.body("platform").id)
+        self.imu_site = int(m.site("imu").id)
+        self.wheel_bodies = np.array([m.body(f"{leg}_wheel").id for leg in LEGS])
+        self.wheel_geoms = np.array([m.geom(f"{leg}_wheel_collision").id for leg in LEGS])
+        self.root_qpos = int(m.joint("root").qposadr[0])
+        self.root_qvel = int(m.joint("root").dofadr[0])
+
+
+def rest_on_terrain(m: mujoco.MjModel, d: mujoco.MjData, params: RobotParams, terrain: Terrain,
+                    x: float, y: float, yaw: float, clearance: float = 0.002) -> None:
+    """Put the robot at its home leg posture, at (x, y, yaw), resting on the terrain.
+
+    The platform is tilted parallel to the plane through the ground under the four wheels and
+    lifted until no wheel penetrates the ground (``clearance`` m above the highest contact), so a
+    scenario runs unchanged on any terrain of the same size.
+    """
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    idx = Indices(m)
+    legs = leg_kinematics(params, params.home[:, 0], params.home[:, 1])
+    R_yaw = attitude(yaw, 0.0, 0.0)
+    R = R_yaw
+    for _ in range(3):  # tilt to the ground plane under the wheels; converges in a few passes
+        w = np.array([x, y, 0.0]) + legs.centre @ R.T
+        gz = terrain.height(w[:, 0], w[:, 1])
+        A = np.c_[w[:, 0], w[:, 1], np.ones(4)]
+        a, b, _ = np.linalg.lstsq(A, gz, rcond=None)[0]
+        n = np.array([-a, -b, 1.0]) / np.linalg.norm([-a, -b, 1.0])
+        fwd = R_yaw[:, 0] - (R_yaw[:, 0] @ n) * n
+        fwd /= np.linalg.norm(fwd)
+        R = np.column_stack([fwd, np.cross(n, fwd), n])
+    w = np.array([x, y, 0.0]) + legs.centre @ R.T
+    # lift so that the sphere around each wheel centre clears the ground below it
+    lift = -np.inf
+    offsets = np.linspace(-1, 1, 5) * params.rw.max()
+    for i in range(4):
+        ox, oy = np.meshgrid(offsets, offsets)
+        inside = ox ** 2 + oy ** 2 <= params.rw[i] ** 2
+        gx, gy = w[i, 0] + ox[inside], w[i, 1] + oy[inside]
+        need = terrain.height(gx, gy) + np.sqrt(params.rw[i] ** 2 - ox[inside] ** 2 - oy[inside] ** 2) - w[i, 2]
+        lift = max(lift, float(need.max()))
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, R.ravel())
+    d.qpos[idx.root_qpos: idx.root_qpos + 3] = [x, y, lift + clearance]
+    d.qpos[idx.root_qpos + 3: idx.root_qpos + 7] = quat
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)

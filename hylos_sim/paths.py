@@ -1,0 +1,174 @@
+"""Reference paths u_d(t) = (x_d, y_d, theta_d) in the horizontal plane (paper eq. 21).
+
+Every kind is reduced to one timed trajectory sampled every ``SAMPLE_DT``; ``line``, ``arc``
+and ``spline`` take theta_d from the path tangent (eq. 21), ``waypoints`` carries its own
+heading per point, so that sideways motion and turns on the spot can be asked for.
+The reference starts at the start pose, waits ``start_delay`` s, then moves at ``speed``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .config import field, load_config
+from .errors import ConfigError
+
+SAMPLE_DT = 0.01  # s: resolution of the timed reference
+
+
+@dataclass
+class PathBase:
+    kind: str = field("line")
+    speed: float = field(0.15, unit="m/s", doc="path speed (paper: 0.15 m/s)", gt=0.0, le=2.0)
+    start_delay: float = field(1.0, unit="s", doc="time at rest before the reference moves", ge=0.0)
+    turn_rate_deg: float = field(20.0, unit="deg/s", doc="heading rate on turns on the spot", gt=0.0, le=360.0)
+
+
+@dataclass
+class LinePath(PathBase):
+    length: float = field(5.0, unit="m", gt=0.0)
+    heading_deg: float = field(0.0, unit="deg", doc="direction relative to the start yaw")
+
+
+@dataclass
+class ArcPath(PathBase):
+    radius: float = field(2.0, unit="m", gt=0.0)
+    angle_deg: float = field(90.0, unit="deg", doc="swept angle; positive turns left")
+
+    def validate(self, source, prefix):
+        if self.angle_deg == 0:
+            raise ConfigError(source, f"{prefix}.angle_deg", "must not be zero")
+
+
+@dataclass
+class SplinePath(PathBase):
+    points: list[list[float]] = field([], unit="m", doc="[[x, y], ...] world points after the start")
+
+    def validate(self, source, prefix):
+        if len(self.points) < 1:
+            raise ConfigError(source, f"{prefix}.points", "needs at least one point")
+        for i, p in enumerate(self.points):
+            if len(p) != 2:
+                raise ConfigError(source, f"{prefix}.points[{i}]", f"must be [x, y] (got {p})")
+
+
+@dataclass
+class WaypointsPath(PathBase):
+    points: list[list[float]] = field([], doc="[[x, y, yaw_deg], ...] world poses after the start")
+
+    def validate(self, source, prefix):
+        if len(self.points) < 1:
+            raise ConfigError(source, f"{prefix}.points", "needs at least one point")
+        for i, p in enumerate(self.points):
+            if len(p) != 3:
+                raise ConfigError(source, f"{prefix}.points[{i}]", f"must be [x, y, yaw_deg] (got {p})")
+
+
+KINDS = {"line": LinePath, "arc": ArcPath, "spline": SplinePath, "waypoints": WaypointsPath}
+
+
+def load_path_config(data: dict, source: str, prefix: str = "path") -> PathBase:
+    kind = data.get("kind", "line")
+    if kind not in KINDS:
+        raise ConfigError(source, f"{prefix}.kind", f"must be one of {', '.join(map(repr, KINDS))} (got {kind!r})")
+    return load_config(KINDS[kind], data, source, prefix)
+
+
+class ReferencePath:
+    """A timed reference: ``sample(t)`` gives the pose and velocity at time t (world frame)."""
+
+    def __init__(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray):
+        self.t, self.x, self.y, self.theta = t, x, y, np.unwrap(theta)
+        self.vx = np.gradient(x, t) if len(t) > 1 else np.zeros_like(x)
+        self.vy = np.gradient(y, t) if len(t) > 1 else np.zeros_like(y)
+        self.wz = np.gradient(self.theta, t) if len(t) > 1 else np.zeros_like(x)
+
+    @property
+    def end_time(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def length(self) -> float:
+        return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x_d, y_d, theta_d) and (dx_d/dt, dy_d/dt, dtheta_d/dt) at time t."""
+        i = np.searchsorted(self.t, t)
+        pose = np.array([np.interp(t, self.t, a) for a in (self.x, self.y, self.theta)])
+        if i <= 0 or i >= len(self.t):
+            return pose, np.zeros(3)
+        return pose, np.array([self.vx[i - 1], self.vy[i - 1], self.wz[i - 1]])
+
+    def cross_track(self, x, y) -> np.ndarray:
+        """Distance (m) from points (x, y) to the path polyline."""
+        px, py = self.x, self.y
+        if len(px) < 2:
+            return np.hypot(np.asarray(x) - px[0], np.asarray(y) - py[0])
+        ax, ay, bx, by = px[:-1], py[:-1], px[1:], py[1:]
+        keep = np.hypot(bx - ax, by - ay) > 1e-9
+        if not np.any(keep):
+            return np.hypot(np.asarray(x) - px[0], np.asarray(y) - py[0])
+        ax, ay, bx, by = ax[keep], ay[keep], bx[keep], by[keep]
+        x = np.atleast_1d(np.asarray(x, float))[:, None]
+        y = np.atleast_1d(np.asarray(y, float))[:, None]
+        ex, ey = bx - ax, by - ay
+        s = np.clip(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+        return np.min(np.hypot(x - (ax + s * ex), y - (ay + s * ey)), axis=1)
+
+
+def _timed(s_xy: np.ndarray, heading: np.ndarray, durations: np.ndarray, delay: float) -> ReferencePath:
+    """Resample poses placed at cumulative times onto the SAMPLE_DT grid, after ``delay``."""
+    times = delay + np.concatenate([[0.0], np.cumsum(durations)])
+    t = np.arange(0.0, times[-1] + SAMPLE_DT, SAMPLE_DT)
+    t[-1] = max(t[-1], times[-1])
+    x = np.interp(t, times, s_xy[:, 0])
+    y = np.interp(t, times, s_xy[:, 1])
+    th = np.interp(t, times, np.unwrap(heading))
+    return ReferencePath(t, x, y, th)
+
+
+def _along_tangent(xy: np.ndarray, speed: float, delay: float) -> ReferencePath:
+    d = np.hypot(*np.diff(xy, axis=0).T)
+    tangent = np.arctan2(np.diff(xy[:, 1]), np.diff(xy[:, 0]))
+    heading = np.concatenate([tangent, tangent[-1:]])
+    return _timed(xy, heading, d / speed, delay)
+
+
+def build_path(cfg: PathBase, start: tuple[float, float, float]) -> ReferencePath:
+    """The reference path that ``cfg`` describes, starting at ``start = (x, y, yaw)`` (m, m, rad)."""
+    x0, y0, yaw0 = start
+    if isinstance(cfg, LinePath):
+        a = yaw0 + np.radians(cfg.heading_deg)
+        s = np.linspace(0.0, cfg.length, max(2, int(cfg.length / 0.01) + 1))
+        xy = np.stack([x0 + s * np.cos(a), y0 + s * np.sin(a)], axis=1)
+        return _along_tangent(xy, cfg.speed, cfg.start_delay)
+    if isinstance(cfg, ArcPath):
+        sweep = np.radians(cfg.angle_deg)
+        sign = np.sign(sweep)
+        cx, cy = x0 - sign * cfg.radius * np.sin(yaw0), y0 + sign * cfg.radius * np.cos(yaw0)
+        n = max(2, int(abs(sweep) * cfg.radius / 0.01) + 1)
+        phi = yaw0 - sign * np.pi / 2 + np.linspace(0.0, sweep, n)
+        xy = np.stack([cx + cfg.radius * np.cos(phi), cy + cfg.radius * np.sin(phi)], axis=1)
+        return _along_tangent(xy, cfg.speed, cfg.start_delay)
+    if isinstance(cfg, SplinePath):
+        pts = np.vstack([[x0, y0], np.asarray(cfg.points, float)])
+        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        keep = np.concatenate([[True], np.diff(chord) > 1e-9])
+        pts, chord = pts[keep], chord[keep]
+        if len(pts) < 2:
+            return _timed(pts[:1].repeat(2, 0), np.array([yaw0, yaw0]), np.array([SAMPLE_DT]), cfg.start_delay)
+        spline = CubicSpline(chord, pts, bc_type="natural" if len(pts) > 2 else "not-a-knot")
+        u = np.linspace(0.0, chord[-1], max(2, int(chord[-1] / 0.005) + 1))
+        return _along_tangent(spline(u), cfg.speed, cfg.start_delay)
+    if isinstance(cfg, WaypointsPath):
+        pts = np.vstack([[x0, y0, yaw0], [[p[0], p[1], np.radians(p[2])] for p in cfg.points]])
+        yaw = np.unwrap(pts[:, 2])
+        dist = np.hypot(*np.diff(pts[:, :2], axis=0).T)
+        turn = np.abs(np.diff(yaw))
+        durations = np.maximum(dist / cfg.speed, turn / np.radians(cfg.turn_rate_deg))
+        durations = np.maximum(durations, SAMPLE_DT)
+        return _timed(pts[:, :2], yaw, durations, cfg.start_delay)
+    raise TypeError(type(cfg))

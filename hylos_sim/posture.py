@@ -1,0 +1,179 @@
+"""Posture p = (zg, phi, psi, x_1..x_4): its estimate from the sensors and its desired value.
+
+Measured posture (paper Sec. II-A, III-D): roll phi and pitch psi from the inclinometer; contact
+points from the leg encoders through the forward kinematics and a contact normal estimate;
+zg = -mean(z_i) (the height of G above the contacts, in R); x_i the contact x in R.
+
+Desired posture (Sec. IV): phi = psi = 0, a set height, and wheelbases that put the horizontal
+projection of the robot's centre of mass (from the model's masses) on the centre of the
+contacts (``paper``), or that maximise the smallest force-angle stability margin within leg
+reach (``stability``, Papadopoulos and Rey 1996).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, cross, rot_x, rot_y
+
+SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
+STABILITY_CANDIDATES = 17  # shifts tried by the stability rule
+
+
+@dataclass
+class Posture:
+    """p of eq. 2 in the order of p_dot (eq. 19): phi, psi, zg, x1..x4."""
+
+    phi: float
+    psi: float
+    zg: float
+    x: np.ndarray  # (4,)
+
+    def vector(self) -> np.ndarray:
+        return np.concatenate([[self.phi, self.psi, self.zg], self.x])
+
+
+def tilt_matrix(phi: float, psi: float) -> np.ndarray:
+    """Ry(psi) Rx(phi): the platform's attitude without its yaw."""
+    return rot_y(psi) @ rot_x(phi)
+
+
+def gravity_up(phi: float, psi: float) -> np.ndarray:
+    """The world's up direction in R, from roll and pitch."""
+    return tilt_matrix(phi, psi).T @ np.array([0.0, 0.0, 1.0])
+
+
+def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float, mode: str,
+                     forces: np.ndarray | None = None, sigma: np.ndarray | None = None) -> np.ndarray:
+    """Contact normals in R, shape (4, 3).
+
+    ``average_plane``: one normal for all contacts, of the least-squares plane through the contact
+    points (the paper's experimental model, Fig. 2). With the spherical wheels the contacts are the
+    wheel centres shifted by -rw n, so that plane is parallel to the one through the centres.
+    The plane is oriented by the platform's own +z, not by the inclinometer, which reads nothing
+    useful while the robot is in the air.
+    ``per_wheel``: each wheel's measured ground force with its rolling component (traction, which
+    the drive torque balances) removed; lateral friction still tilts it on side slopes.
+    """
+    n = average_plane_normal(legs.centre, np.array([0.0, 0.0, 1.0]))  # legs hang below: +z of R is up
+    normals = np.tile(n, (4, 1))
+    if mode == "per_wheel" and forces is not None and sigma is not None:
+        t = cross(sigma, normals)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        f = forces - np.einsum("li,li->l", forces, t)[:, None] * t
+        mag = np.linalg.norm(f, axis=1)
+        ok = mag > 1.0  # newtons: a wheel off the ground keeps the plane's normal
+        normals[ok] = f[ok] / mag[ok, None]
+    return normals
+
+
+def measure_posture(params: RobotParams, legs: LegState, normals: np.ndarray, phi: float, psi: float) -> tuple[Posture, np.ndarray]:
+    points = legs.centre - params.rw[:, None] * normals
+    return Posture(phi, psi, float(-points[:, 2].mean()), points[:, 0].copy()), points
+
+
+def plane_residual(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Signed distance (m) of each contact from the plane through their centre, along its normal.
+
+    For four contacts and the least-squares plane this is the twist mode (+d, -d, -d, +d for
+    fl, fr, rl, rr): the one combination of contact heights that zg, phi and psi do not see.
+    """
+    return np.einsum("li,li->l", points - points.mean(axis=0), normals)
+
+
+TWIST_MODE = np.array([1.0, -1.0, -1.0, 1.0]) / 2.0  # fl, fr, rl, rr: the diagonal twist, unit length
+
+
+def twist_load(forces: np.ndarray, normals: np.ndarray) -> float:
+    """Load imbalance between the two diagonals (fl + rr minus fr + rl) over the total normal load.
+
+    Positive: the fl-rr diagonal carries more. Zero when the four wheels share the load evenly
+    in the twist mode (rigid-body load transfer in pitch and roll does not show here).
+    """
+    fn = np.maximum(np.einsum("li,li->l", forces, normals), 0.0)
+    total = fn.sum()
+    return float(TWIST_MODE @ fn * 2.0 / total) if total > 1e-6 else 0.0
+
+
+def _moving_fraction(params: RobotParams) -> float:
+    """Share of the mass that moves with a common wheelbase shift (shanks, wheels, half thighs)."""
+    m = params.link_mass
+    return float((0.5 * m[:, 0] + m[:, 1] + m[:, 2]).sum() / params.total_mass)
+
+
+def _horizontal(tilt: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    return (np.atleast_2d(vectors) @ tilt.T)[:, :2]
+
+
+def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: float, psi: float) -> float:
+    """Common wheelbase shift (m, along x of R) that puts the projected COM on the contact centre."""
+    tilt = tilt_matrix(phi, psi)
+    com = centre_of_mass(params, legs)
+    e = _horizontal(tilt, np.array([1.0, 0.0, 0.0]))[0]
+    gap = (_horizontal(tilt, com)[0] - _horizontal(tilt, points.mean(axis=0))[0]) @ e / max(e @ e, 1e-9)
+    return gap / (1.0 - _moving_fraction(params))
+
+
+def support_order(points_xy: np.ndarray) -> np.ndarray:
+    """Indices of the contact points in counter-clockwise order around their centre."""
+    c = points_xy.mean(axis=0)
+    return np.argsort(np.arctan2(points_xy[:, 1] - c[1], points_xy[:, 0] - c[0]))
+
+
+def force_angle_margin(points: np.ndarray, com: np.ndarray, force: np.ndarray) -> float:
+    """Smallest force-angle stability margin (Papadopoulos and Rey 1996), in N m.
+
+    ``points`` (k, 3) contacts and ``com`` (3,) in a world-aligned frame (z up), ``force`` (3,) the
+    net force on the COM (gravity plus inertia). For each tipover axis a_i (an edge of the support
+    polygon, counter-clockwise seen from above), l_i is the perpendicular from the COM to the axis
+    and f_i the part of the force normal to the axis; theta_i is the angle from l_i to f_i about
+    a_i, positive while f_i points inside the polygon, and beta_i = theta_i |l_i| |f_i|.
+    Negative: the robot tips over about that axis.
+    """
+    p = points[support_order(points[:, :2])]
+    best = np.inf
+    for i in range(len(p)):
+        a = p[(i + 1) % len(p)] - p[i]
+        a /= np.linalg.norm(a)
+        l = p[i] - com
+        l = l - (l @ a) * a
+        f = force - (force @ a) * a
+        ln, fn = np.linalg.norm(l), np.linalg.norm(f)
+        if ln < 1e-9 or fn < 1e-9:
+            return 0.0
+        theta = np.arccos(np.clip((f @ l) / (fn * ln), -1.0, 1.0))
+        if cross(l, f) @ a < 0:
+            theta = -theta
+        best = min(best, theta * ln * fn)
+    return float(best)
+
+
+def desired_posture(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture,
+                    height: float, x_nominal: np.ndarray, mode: str) -> Posture:
+    """p_d: level platform, the set height, wheelbases from the ``paper`` or ``stability`` rule."""
+    current = float(np.mean(posture.x - x_nominal))
+    if mode == "paper":
+        shift = current + com_shift(params, legs, points, posture.phi, posture.psi)
+    else:
+        shift = stability_shift(params, legs, points, posture, current)
+    shift = float(np.clip(shift, -SHIFT_RANGE, SHIFT_RANGE))
+    return Posture(0.0, 0.0, height, x_nominal + shift)
+
+
+def stability_shift(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture, current: float) -> float:
+    """The common wheelbase shift within reach that maximises the smallest force-angle margin."""
+    tilt = tilt_matrix(posture.phi, posture.psi)
+    com = centre_of_mass(params, legs)
+    frac = _moving_fraction(params)
+    gravity = np.array([0.0, 0.0, -9.81 * params.total_mass])
+    best, best_shift = -np.inf, current
+    for s in np.linspace(-SHIFT_RANGE, SHIFT_RANGE, STABILITY_CANDIDATES):
+        dx = np.array([s - current, 0.0, 0.0])
+        p = (points + dx) @ tilt.T
+        c = (com + frac * dx) @ tilt.T
+        margin = force_angle_margin(p, c, gravity)
+        if margin > best + 1e-9:
+            best, best_shift = margin, s
+    return best_shift

@@ -1,0 +1,188 @@
+"""Sensors: the only things the controller sees.
+
+* :class:`Inclinometer`: 2-axis (roll phi, pitch psi) from the simulated accelerometer at the
+  ``imu`` site, sampled at ``run.sample_rate``, first-order low-pass, white noise and bias; or
+  ``ideal``: the true angles.
+* :class:`Encoders`: alpha, beta, gamma per leg from the ``jointpos`` sensors, quantised, noisy.
+* :class:`Localisation`: (x_p, y_p, theta) from ground truth, with noise and random-walk drift.
+* :class:`ForceSensors`: 3-axis wheel-ground force at each wheel, in the platform frame.
+
+MuJoCo's sensor ``noise`` attribute does nothing since 3.1.4: noise is added here, from one
+seeded ``np.random.Generator``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .kinematics import euler_from_matrix
+from .model import Indices
+from .scenario import SensorsConfig
+
+GRAVITY = 9.81
+
+
+@dataclass
+class Measurement:
+    """One control tick's sensor readings (radians, metres, newtons)."""
+
+    time: float
+    phi: float  # roll
+    psi: float  # pitch
+    alpha: np.ndarray  # (4,)
+    beta: np.ndarray  # (4,)
+    gamma: np.ndarray  # (4,)
+    x: float
+    y: float
+    theta: float
+    forces: np.ndarray | None = None  # (4, 3) wheel-ground force on each wheel, in R
+
+
+def tilt_from_specific_force(f: np.ndarray) -> tuple[float, float]:
+    """(phi, psi) from the specific force in the platform frame at rest: f = R^T (0, 0, g).
+
+    With R = Rz Ry(psi) Rx(phi), R^T e_z = (-sin psi, sin phi cos psi, cos phi cos psi).
+    """
+    phi = float(np.arctan2(f[1], f[2]))
+    psi = float(np.arctan2(-f[0], np.hypot(f[1], f[2])))
+    return phi, psi
+
+
+def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
+    """(theta, psi, phi) of the platform from the simulator state."""
+    return euler_from_matrix(d.xmat[idx.platform].reshape(3, 3))
+
+
+class Inclinometer:
+    """Roll and pitch from the accelerometer at the ``imu`` site.
+
+    Each sample is the accelerometer's reading averaged over the sample period, as an
+    integrating ADC gives it: the mean of (a - g) over the period is (v1 - v0) / dt - g, so
+    contact chatter above the sample rate is not aliased into the band. A first-order low-pass
+    with cut-off ``cutoff_hz`` follows; noise and bias are added at read-out.
+    """
+
+    def __init__(self, cfg, sample_dt: float, rng: np.random.Generator):
+        self.cfg = cfg
+        self.rng = rng
+        self.sample_dt = sample_dt
+        self.gain = 1.0 - np.exp(-2 * np.pi * cfg.cutoff_hz * sample_dt)  # first-order low-pass
+        self.filtered: np.ndarray | None = None
+        self._vel = np.zeros(6)
+        self._v_prev: np.ndarray | None = None
+
+    def _site_velocity(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
+        mujoco.mj_objectVelocity(self._m, d, mujoco.mjtObj.mjOBJ_SITE, idx.imu_site, self._vel, 0)
+        return self._vel[3:].copy()
+
+    def bind(self, m: mujoco.MjModel) -> None:
+        self._m = m
+
+    def sample(self, d: mujoco.MjData, idx: Indices) -> None:
+        """Feed one averaged accelerometer sample (called every sample period)."""
+        if self.cfg.mode == "ideal":
+            return
+        R = d.site_xmat[idx.imu_site].reshape(3, 3)
+        v = self._site_velocity(d, idx)
+        if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
+            self.filtered = R.T @ np.array([0.0, 0.0, GRAVITY])
+        else:
+            f = R.T @ ((v - self._v_prev) / self.sample_dt + np.array([0.0, 0.0, GRAVITY]))
+            self.filtered += self.gain * (f - self.filtered)
+        self._v_prev = v
+
+    def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float]:
+        if self.cfg.mode == "ideal":
+            _, psi, phi = true_attitude(d, idx)
+        else:
+            if self.filtered is None:
+                self.sample(d, idx)
+            phi, psi = tilt_from_specific_force(self.filtered)
+        bias = np.radians(self.cfg.bias_deg)
+        noise = np.radians(self.cfg.noise_deg) * self.rng.standard_normal(2)
+        return phi + bias[0] + noise[0], psi + bias[1] + noise[1]
+
+
+class Encoders:
+    def __init__(self, cfg, rng: np.random.Generator):
+        self.cfg = cfg
+        self.rng = rng
+
+    def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
+        """(4, 3) alpha, beta, gamma per leg."""
+        q = d.sensordata[idx.encoder].reshape(4, 4)[:, :3].copy()
+        if self.cfg.noise > 0:
+            q += self.cfg.noise * self.rng.standard_normal(q.shape)
+        if self.cfg.resolution > 0:
+            q = np.round(q / self.cfg.resolution) * self.cfg.resolution
+        return q
+
+
+class Localisation:
+    def __init__(self, cfg, rng: np.random.Generator):
+        self.cfg = cfg
+        self.rng = rng
+        self.drift = np.zeros(2)
+        self.last_time = 0.0
+
+    def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
+        theta, _, _ = true_attitude(d, idx)
+        x, y = d.xpos[idx.platform][:2]
+        dt = max(d.time - self.last_time, 0.0)
+        self.last_time = d.time
+        c = self.cfg
+        if c.drift_xy > 0:
+            self.drift += c.drift_xy * np.sqrt(dt) * self.rng.standard_normal(2)
+        nxy = c.noise_xy * self.rng.standard_normal(2) if c.noise_xy > 0 else np.zeros(2)
+        nth = np.radians(c.noise_yaw_deg) * self.rng.standard_normal() if c.noise_yaw_deg > 0 else 0.0
+        return float(x + self.drift[0] + nxy[0]), float(y + self.drift[1] + nxy[1]), float(theta + nth)
+
+
+def wheel_contact_forces(m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> np.ndarray:
+    """Total ground force on each wheel, world frame, shape (4, 3)."""
+    out = np.zeros((4, 3))
+    f6 = np.zeros(6)
+    geoms = list(idx.wheel_geoms)
+    for k in range(d.ncon):
+        c = d.contact[k]
+        for sign, g in ((1.0, c.geom2), (-1.0, c.geom1)):
+            if g in geoms:
+                mujoco.mj_contactForce(m, d, k, f6)
+                frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2; force on geom2 is +
+                out[geoms.index(g)] += sign * (frame.T @ f6[:3])
+    return out
+
+
+class ForceSensors:
+    def __init__(self, cfg, rng: np.random.Generator):
+        self.cfg = cfg
+        self.rng = rng
+
+    def read(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> np.ndarray:
+        R = d.xmat[idx.platform].reshape(3, 3)
+        f = wheel_contact_forces(m, d, idx) @ R  # world -> platform frame: R^T f
+        return f + self.cfg.noise * self.rng.standard_normal(f.shape)
+
+
+class SensorSuite:
+    """All sensors of a scenario, seeded from one generator."""
+
+    def __init__(self, m: mujoco.MjModel, cfg: SensorsConfig, sample_dt: float, rng: np.random.Generator):
+        self.inclinometer = Inclinometer(cfg.inclinometer, sample_dt, rng)
+        self.inclinometer.bind(m)
+        self.encoders = Encoders(cfg.encoders, rng)
+        self.localisation = Localisation(cfg.localisation, rng)
+        self.force = ForceSensors(cfg.force, rng) if cfg.force.enabled else None
+
+    def sample(self, d: mujoco.MjData, idx: Indices) -> None:
+        self.inclinometer.sample(d, idx)
+
+    def read(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> Measurement:
+        phi, psi = self.inclinometer.read(d, idx)
+        q = self.encoders.read(d, idx)
+        x, y, theta = self.localisation.read(d, idx)
+        forces = self.force.read(m, d, idx) if self.force is not None else None
+        return Measurement(float(d.time), phi, psi, q[:, 0], q[:, 1], q[:, 2], x, y, theta, forces)

@@ -1,0 +1,197 @@
+"""The closed loop: MuJoCo physics at ``run.physics_dt``, the controller task at ``run.control_rate``.
+
+Data flows plant -> sensors -> controller -> actuators. Each control tick the sensors are read,
+the controller computes the 16 velocity targets, and they are written (after ``run.latency``)
+and held until the next tick. Ground truth is sampled at ``run.sample_rate``. NaNs, MuJoCo
+instability warnings and tipover stop the run with a :class:`SimulationError`; what was logged
+up to then is kept.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+
+from . import metrics as metrics_mod
+from .controller import ControlOutput, PaperController
+from .errors import ConfigError, SimulationError
+from .model import Indices, build_model, rest_on_terrain, robot_params
+from .paths import build_path
+from .scenario import Scenario, load_scenario
+from .sensors import Measurement, SensorSuite
+from .terrain import build_terrain
+from .truth import TruthLog, TruthSampler
+
+TIPOVER_DEG = 60.0  # platform roll or pitch beyond which the run is a tipover
+FOOTPRINT_MARGIN = 0.5  # m: the path must stay this far inside the terrain's edge
+WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)
+
+
+@dataclass
+class TickLog:
+    """What the controller saw and did, one row per control tick."""
+
+    time: list = field(default_factory=list)
+    measured: list = field(default_factory=list)  # (phi, psi)
+    desired: list = field(default_factory=list)  # (phi, psi, zg)
+    posture: list = field(default_factory=list)  # measured posture vector (7,)
+    targets: list = field(default_factory=list)  # (16,)
+    gamma_target: list = field(default_factory=list)
+    reference: list = field(default_factory=list)  # u_d
+    localisation: list = field(default_factory=list)  # (x, y, theta) measured
+    tracking_error: list = field(default_factory=list)
+    scale: list = field(default_factory=list)
+
+    def append(self, meas: Measurement, out: ControlOutput) -> None:
+        self.time.append(meas.time)
+        self.measured.append((meas.phi, meas.psi))
+        self.desired.append((out.desired.phi, out.desired.psi, out.desired.zg))
+        self.posture.append(out.posture.vector())
+        self.targets.append(out.targets.ravel().copy())
+        self.gamma_target.append(out.gamma_target)
+        self.reference.append(out.reference)
+        self.localisation.append((meas.x, meas.y, meas.theta))
+        self.tracking_error.append(out.tracking_error)
+        self.scale.append(out.scale)
+
+    def array(self, name: str) -> np.ndarray:
+        return np.asarray(getattr(self, name), dtype=float)
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    metrics: dict[str, float]
+    truth: TruthLog
+    ticks: TickLog
+    error: SimulationError | None = None
+    wall_time: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+class Simulation:
+    """One scenario, ready to run: ``step_control()`` advances one control period."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = sc = scenario
+        self.terrain = build_terrain(sc.terrain, sc.base_dir, sc.source)
+        start = (sc.start.x, sc.start.y, np.radians(sc.start.yaw_deg))
+        if not self.terrain.contains(start[0], start[1], FOOTPRINT_MARGIN):
+            raise ConfigError(sc.source, "start", f"({start[0]:g}, {start[1]:g}) is not {FOOTPRINT_MARGIN} m inside the terrain of size {list(self.terrain.size)}")
+        self.path = build_path(sc.path, start)
+        outside = ~self.terrain.contains(self.path.x, self.path.y, FOOTPRINT_MARGIN)
+        if np.any(outside):
+            i = int(np.argmax(outside))
+            raise ConfigError(sc.source, "path", f"leaves the terrain at ({self.path.x[i]:.2f}, {self.path.y[i]:.2f}) m "
+                              f"(terrain {self.terrain.size[0]:g} x {self.terrain.size[1]:g} m, margin {FOOTPRINT_MARGIN} m)")
+        run = sc.run
+        self.model = build_model(self.terrain, run.physics_dt)
+        self.data = mujoco.MjData(self.model)
+        self.params = robot_params(self.model)
+        self.idx = Indices(self.model)
+        rest_on_terrain(self.model, self.data, self.params, self.terrain, *start)
+        rng = np.random.default_rng(run.seed)
+        self.sensors = SensorSuite(self.model, sc.sensors, 1.0 / run.sample_rate, rng)
+        self.controller = PaperController(self.params, sc.controller, self.path, 1.0 / run.control_rate)
+        self.n_ticks = int(round(run.duration * run.control_rate))
+        self.tick = 0
+        self.truth = TruthLog(self.model, self.n_ticks * (run.steps_per_control // run.steps_per_sample) + 2)
+        self.ticks = TickLog()
+        self._sampler = TruthSampler(self.model, self.idx, self.truth)
+        self._schedule = self._make_schedule(run.steps_per_control, run.steps_per_sample, run.latency_steps)
+        self._pending: np.ndarray | None = None
+        self._warnings = np.zeros(len(WARNINGS), dtype=int)
+        self._sampler.sample(self.data)
+        self.sensors.sample(self.data, self.idx)
+
+    @classmethod
+    def from_file(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> "Simulation":
+        return cls(load_scenario(path, overrides))
+
+    @property
+    def model_and_data(self):
+        return self.model, self.data
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @staticmethod
+    def _make_schedule(n_ctrl: int, n_sample: int, n_latency: int) -> list[tuple[int, bool, bool]]:
+        """Chunks of one control period: (physics steps, sample after?, apply targets after?)."""
+        marks = sorted(set(range(n_sample, n_ctrl + 1, n_sample)) | {n_latency})
+        out, prev = [], 0
+        for k in marks:
+            out.append((k - prev, k % n_sample == 0 and k > 0, k == n_latency))
+            prev = k
+        return out
+
+    def _apply(self, targets: np.ndarray) -> None:
+        self.data.ctrl[self.idx.ctrl] = targets
+
+    def step_control(self) -> bool:
+        """Advance one control period; False once the scenario's duration is over."""
+        if self.tick >= self.n_ticks:
+            return False
+        m, d = self.model, self.data
+        meas = self.sensors.read(m, d, self.idx)
+        out = self.controller.step(meas)
+        self.ticks.append(meas, out)
+        targets = out.targets.ravel()
+        for nstep, sample, apply in self._schedule:
+            if apply and nstep == 0:
+                self._apply(targets)
+            if nstep:
+                mujoco.mj_step(m, d, nstep=nstep)
+            if apply and nstep:
+                self._apply(targets)
+            if sample:
+                self._sampler.sample(d)
+                self.sensors.sample(d, self.idx)
+        self.tick += 1
+        self._check()
+        return self.tick < self.n_ticks
+
+    def _check(self) -> None:
+        d = self.data
+        counts = np.array([d.warning[w].number for w in WARNINGS])
+        if np.any(counts > self._warnings):
+            w = WARNINGS[int(np.argmax(counts > self._warnings))]
+            self._warnings = counts
+            raise SimulationError(f"MuJoCo warning {w.name} (instability)", self.time)
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise SimulationError("NaN in the state", self.time)
+        R = d.xmat[self.idx.platform].reshape(3, 3)
+        tilt = np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+        if tilt > TIPOVER_DEG:
+            raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)
+
+    def run(self, on_tick: Callable[["Simulation"], None] | None = None) -> RunResult:
+        """Run to the end (or to the first SimulationError); returns the logs and the metrics."""
+        start = _time.perf_counter()
+        error = None
+        try:
+            while self.step_control():
+                if on_tick is not None:
+                    on_tick(self)
+        except SimulationError as exc:
+            error = exc
+        wall = _time.perf_counter() - start
+        return self.result(error, wall)
+
+    def result(self, error: SimulationError | None = None, wall: float = 0.0) -> RunResult:
+        mets = metrics_mod.compute_metrics(self)
+        return RunResult(self.scenario, mets, self.truth, self.ticks, error, wall)

@@ -1,0 +1,122 @@
+"""The terrain as a heightfield: heights on a grid, height and normal queries, MjSpec build.
+
+Heights follow MuJoCo's heightfield layout: ``heights[row, col]``, columns along x, rows
+along y, row 0 at y = -Ly/2, spread over ``size = (Lx, Ly)`` centred on the origin.
+Queries use MuJoCo's own triangulation (each cell split along its (r, c)-(r+1, c+1)
+diagonal), so the height returned is the height of the surface the wheels touch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from . import terrain_kinds as tk
+
+MIN_ELEVATION = 1e-3  # m: MuJoCo needs a positive elevation range, even for flat ground
+
+
+@dataclass
+class Terrain:
+    heights: np.ndarray  # (nrow, ncol) metres
+    size: tuple[float, float]  # (Lx, Ly) metres
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.heights.shape
+
+    @property
+    def cell(self) -> tuple[float, float]:
+        nrow, ncol = self.heights.shape
+        return self.size[0] / (ncol - 1), self.size[1] / (nrow - 1)
+
+    def contains(self, x, y, margin: float = 0.0):
+        return (np.abs(x) <= self.size[0] / 2 - margin) & (np.abs(y) <= self.size[1] / 2 - margin)
+
+    def _locate(self, x, y):
+        nrow, ncol = self.heights.shape
+        dx, dy = self.cell
+        gx = np.clip((np.asarray(x, float) + self.size[0] / 2) / dx, 0.0, ncol - 1 - 1e-9)
+        gy = np.clip((np.asarray(y, float) + self.size[1] / 2) / dy, 0.0, nrow - 1 - 1e-9)
+        c = np.minimum(np.floor(gx).astype(int), ncol - 2)
+        r = np.minimum(np.floor(gy).astype(int), nrow - 2)
+        return r, c, gx - c, gy - r
+
+    def _gradient(self, x, y):
+        """Height and in-triangle slope (dz/dx, dz/dy) at (x, y)."""
+        h = self.heights
+        r, c, u, v = self._locate(x, y)
+        h00, h10 = h[r, c], h[r, c + 1]  # h10: one column on (x + dx)
+        h01, h11 = h[r + 1, c], h[r + 1, c + 1]  # h01: one row on (y + dy)
+        lower = u >= v  # triangle (0,0),(1,0),(1,1)
+        du = np.where(lower, h10 - h00, h11 - h01)
+        dv = np.where(lower, h11 - h10, h01 - h00)
+        z = h00 + u * du + v * dv
+        dx, dy = self.cell
+        return z, du / dx, dv / dy
+
+    def height(self, x, y):
+        """Ground height (m) at world (x, y); outside the grid, the edge's height."""
+        return self._gradient(x, y)[0]
+
+    def normal(self, x, y):
+        """Unit upward normal of the surface at world (x, y), shape (..., 3)."""
+        _, gx, gy = self._gradient(x, y)
+        n = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+    def add_to_spec(self, spec: mujoco.MjSpec, name: str = "terrain") -> None:
+        """Add the heightfield asset and its geom (contype 0, conaffinity 1) to ``spec``."""
+        zmin, zmax = float(self.heights.min()), float(self.heights.max())
+        elevation = max(zmax - zmin, MIN_ELEVATION)
+        nrow, ncol = self.heights.shape
+        base = max(0.1, 0.1 * elevation)
+        spec.add_hfield(
+            name=name,
+            size=[self.size[0] / 2, self.size[1] / 2, elevation, base],
+            nrow=nrow,
+            ncol=ncol,
+            userdata=((self.heights - zmin) / elevation).ravel().tolist(),
+        )
+        spec.worldbody.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_HFIELD,
+            hfieldname=name,
+            pos=[0.0, 0.0, zmin],
+            contype=0,
+            conaffinity=1,
+            condim=3,
+            friction=[1.0, 0.005, 0.0001],
+            rgba=[0.55, 0.5, 0.42, 1.0],
+        )
+
+
+def grid(size, cell) -> tuple[np.ndarray, np.ndarray]:
+    """World coordinates X, Y of the grid points, shape (nrow, ncol)."""
+    ncol = round(size[0] / cell) + 1
+    nrow = round(size[1] / cell) + 1
+    xs = np.linspace(-size[0] / 2, size[0] / 2, ncol)
+    ys = np.linspace(-size[1] / 2, size[1] / 2, nrow)
+    return np.meshgrid(xs, ys)
+
+
+def build_terrain(cfg: tk.TerrainBase, base_dir: Path | None = None, source: str = "") -> Terrain:
+    """Generate the terrain a config describes; the same config and seed give the same surface."""
+    size = (float(cfg.size[0]), float(cfg.size[1]))
+    if isinstance(cfg, tk.HeightmapTerrain):
+        path = Path(cfg.file)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        return Terrain(tk.read_heightmap(cfg, path, source), size)
+    X, Y = grid(size, cfg.cell)
+    rng = np.random.default_rng(cfg.seed)
+    heights = tk.GENERATORS[type(cfg)](cfg, X, Y, rng)
+    return Terrain(np.asarray(heights, dtype=np.float64), size)
+
+
+def save_heightmap(terrain: Terrain, path: Path) -> None:
+    """Write heights as .npy (metres); the file round-trips through kind 'heightmap'."""
+    np.save(Path(path), terrain.heights)

@@ -1,0 +1,265 @@
+"""Terrain kinds: one config class and one generator per kind.
+
+Every generator takes its config, the grid coordinates ``X, Y`` (metres, shape
+``(nrow, ncol)``, columns along x, rows along y, row 0 at the lowest y) and a seeded
+``np.random.Generator``, and returns heights in metres of the same shape.
+
+Slope angles follow the paper's yaw-pitch-roll convention (R = Rz(theta) Ry(psi) Rx(phi),
+x forward, y left, z up): ``pitch_deg`` and ``roll_deg`` are the pitch and roll that a
+platform lying parallel to the ground with yaw 0 would have. Positive pitch is nose down
+(the ground falls along +x: uphill is negative pitch); positive roll is left side up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import field, load_config
+from .errors import ConfigError
+
+MAX_CELLS = 4_000_000  # heightfield cells: beyond this MuJoCo's collision gets slow and memory grows
+
+
+@dataclass
+class TerrainBase:
+    kind: str = field("flat", doc="terrain kind")
+    description: str = field("", doc="one line shown by `hylos-sim list`")
+    name: str = field("", doc="named definition in terrains/ that these keys override")
+    size: list[float] = field([10.0, 4.0], unit="m", doc="[Lx, Ly], centred on the origin", length=2, gt=0.0, le=1000.0)
+    cell: float = field(0.05, unit="m", doc="heightfield cell size", gt=0.0, le=5.0)
+    seed: int = field(0, doc="seed of the surface (random kinds)", ge=0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        if self.kind != "heightmap":
+            n = (round(self.size[0] / self.cell) + 1) * (round(self.size[1] / self.cell) + 1)
+            if n > MAX_CELLS:
+                raise ConfigError(source, f"{prefix}.cell", f"gives {n} cells, more than {MAX_CELLS}: use a larger cell")
+            if min(self.size) < 2 * self.cell:
+                raise ConfigError(source, f"{prefix}.size", f"must span at least two cells of {self.cell} m")
+
+
+@dataclass
+class FlatTerrain(TerrainBase):
+    pass
+
+
+@dataclass
+class SlopeTerrain(TerrainBase):
+    pitch_deg: float = field(0.0, unit="deg", doc="ground pitch (positive: falls along +x)", ge=-40.0, le=40.0)
+    roll_deg: float = field(0.0, unit="deg", doc="ground roll (positive: rises along +y)", ge=-40.0, le=40.0)
+
+
+@dataclass
+class RampSegment:
+    length: float = field(1.0, unit="m", gt=0.0)
+    pitch_deg: float = field(0.0, unit="deg", ge=-40.0, le=40.0)
+    roll_deg: float = field(0.0, unit="deg", ge=-40.0, le=40.0)
+
+
+@dataclass
+class RampsTerrain(TerrainBase):
+    """The paper's experimental course: planar ramps along x, joined by smooth transitions."""
+
+    start_x: float | None = field(None, unit="m", doc="x where the first segment starts (default: -Lx/2)")
+    transition: float = field(0.6, unit="m", doc="length of the cosine blend between segments", ge=0.0)
+    segments: list[RampSegment] = field([], doc="[{length, pitch_deg, roll_deg}, ...] laid along +x")
+
+    def validate(self, source: str, prefix: str) -> None:
+        super().validate(source, prefix)
+        if not self.segments:
+            raise ConfigError(source, f"{prefix}.segments", "needs at least one segment")
+
+
+@dataclass
+class IrregularTerrain(TerrainBase):
+    """Seeded smooth noise: a sum of random plane waves (independent of the cell size)."""
+
+    amplitude: float = field(0.05, unit="m", doc="typical peak height (RMS = amplitude / 2)", ge=0.0, le=5.0)
+    wavelength: float = field(1.0, unit="m", doc="dominant wavelength", gt=0.0)
+    waves: int = field(48, doc="number of plane waves summed", ge=1, le=1000)
+
+
+@dataclass
+class StepsTerrain(TerrainBase):
+    step_height: float = field(0.03, unit="m", doc="rise of each step (negative: steps down)", ge=-1.0, le=1.0)
+    step_length: float = field(0.5, unit="m", gt=0.0)
+    start_x: float = field(0.0, unit="m")
+    count: int = field(4, ge=1, le=1000)
+
+
+@dataclass
+class ObstaclesTerrain(TerrainBase):
+    count: int = field(20, ge=0, le=10000)
+    height: list[float] = field([0.01, 0.04], unit="m", doc="[min, max] block height", length=2, ge=0.0, le=1.0)
+    width: list[float] = field([0.1, 0.3], unit="m", doc="[min, max] block side", length=2, gt=0.0)
+    clear_radius: float = field(0.6, unit="m", doc="no block within this distance of the origin", ge=0.0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        super().validate(source, prefix)
+        for key in ("height", "width"):
+            lo, hi = getattr(self, key)
+            if lo > hi:
+                raise ConfigError(source, f"{prefix}.{key}", f"min {lo} is greater than max {hi}")
+
+
+@dataclass
+class HeightmapTerrain(TerrainBase):
+    """Heights from a file: .npy (metres) or 16-bit PNG (0..65535 mapped to 0..height_scale m)."""
+
+    file: str = field("", doc=".npy or 16-bit .png, row 0 at the lowest y, columns along x")
+    height_scale: float = field(1.0, unit="m", doc="PNG only: height of the value 65535", gt=0.0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        if not self.file:
+            raise ConfigError(source, f"{prefix}.file", "is required for kind 'heightmap'")
+
+
+KINDS: dict[str, type] = {
+    "flat": FlatTerrain,
+    "slope": SlopeTerrain,
+    "ramps": RampsTerrain,
+    "irregular": IrregularTerrain,
+    "steps": StepsTerrain,
+    "obstacles": ObstaclesTerrain,
+    "heightmap": HeightmapTerrain,
+}
+
+
+def load_terrain_config(data: dict, source: str, prefix: str = "terrain") -> TerrainBase:
+    kind = data.get("kind", "flat")
+    if kind not in KINDS:
+        raise ConfigError(source, f"{prefix}.kind", f"must be one of {', '.join(map(repr, KINDS))} (got {kind!r})")
+    return load_config(KINDS[kind], data, source, prefix)
+
+
+# --- generators ---------------------------------------------------------------------------
+
+
+def _slope_plane(pitch: np.ndarray, roll: np.ndarray):
+    """dz/dx and dz/dy of the plane whose ZYX Euler pitch and roll are given (radians).
+
+    The plane's normal is Ry(psi) Rx(phi) e_z = (s_psi c_phi, -s_phi, c_psi c_phi), so
+    z = -tan(psi) x + tan(phi) / cos(psi) y.
+    """
+    return -np.tan(pitch), np.tan(roll) / np.cos(pitch)
+
+
+def flat(cfg: FlatTerrain, X, Y, rng):
+    return np.zeros_like(X)
+
+
+def slope(cfg: SlopeTerrain, X, Y, rng):
+    gx, gy = _slope_plane(np.radians(cfg.pitch_deg), np.radians(cfg.roll_deg))
+    return gx * X + gy * Y
+
+
+def ramp_angles(cfg: RampsTerrain, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ground pitch and roll (radians) of the ramp course at positions ``x``."""
+    x0 = -cfg.size[0] / 2 if cfg.start_x is None else cfg.start_x
+    ends = x0 + np.cumsum([s.length for s in cfg.segments])
+    pitch = np.full_like(x, np.radians(cfg.segments[0].pitch_deg), dtype=float)
+    roll = np.full_like(x, np.radians(cfg.segments[0].roll_deg), dtype=float)
+    half = cfg.transition / 2
+    for end, prev, nxt in zip(ends[:-1], cfg.segments[:-1], cfg.segments[1:]):
+        if half > 0:
+            w = np.clip((x - (end - half)) / (2 * half), 0.0, 1.0)
+            w = 0.5 - 0.5 * np.cos(np.pi * w)
+        else:
+            w = (x >= end).astype(float)
+        pitch += w * np.radians(nxt.pitch_deg - prev.pitch_deg)
+        roll += w * np.radians(nxt.roll_deg - prev.roll_deg)
+    return pitch, roll
+
+
+def ramps(cfg: RampsTerrain, X, Y, rng):
+    x = X[0]
+    pitch, roll = ramp_angles(cfg, x)
+    gx, gy = _slope_plane(pitch, roll)
+    z0 = np.concatenate([[0.0], np.cumsum(0.5 * (gx[1:] + gx[:-1]) * np.diff(x))])
+    return z0[None, :] + gy[None, :] * Y
+
+
+def irregular(cfg: IrregularTerrain, X, Y, rng):
+    n = cfg.waves
+    direction = rng.uniform(0.0, 2 * np.pi, n)
+    wavelength = cfg.wavelength * np.exp(rng.normal(0.0, 0.3, n))
+    phase = rng.uniform(0.0, 2 * np.pi, n)
+    k = 2 * np.pi / wavelength
+    a = cfg.amplitude / np.sqrt(2 * n)  # RMS of the sum = amplitude / 2
+    z = np.zeros_like(X)
+    for i in range(n):
+        z += a * np.cos(k[i] * (np.cos(direction[i]) * X + np.sin(direction[i]) * Y) + phase[i])
+    return z
+
+
+def steps(cfg: StepsTerrain, X, Y, rng):
+    k = np.floor((X - cfg.start_x) / cfg.step_length) + 1
+    return cfg.step_height * np.clip(k, 0, cfg.count)
+
+
+def obstacles(cfg: ObstaclesTerrain, X, Y, rng):
+    z = np.zeros_like(X)
+    lx, ly = cfg.size
+    placed = 0
+    for _ in range(cfg.count * 20):
+        if placed == cfg.count:
+            break
+        cx, cy = rng.uniform(-lx / 2, lx / 2), rng.uniform(-ly / 2, ly / 2)
+        w = rng.uniform(*cfg.width)
+        h = rng.uniform(*cfg.height)
+        if np.hypot(cx, cy) < cfg.clear_radius + w:
+            continue
+        inside = (np.abs(X - cx) <= w / 2) & (np.abs(Y - cy) <= w / 2)
+        z = np.where(inside, np.maximum(z, h), z)
+        placed += 1
+    return z
+
+
+def read_heightmap(cfg: HeightmapTerrain, path: Path, source: str, prefix: str = "terrain") -> np.ndarray:
+    """Heights in metres from ``path``: .npy of floats, or a 16-bit grayscale PNG."""
+    key = f"{prefix}.file"
+    if not path.is_file():
+        raise ConfigError(source, key, f"heightmap {path} not found")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            data = np.load(path, allow_pickle=False)
+        elif suffix == ".png":
+            from PIL import Image
+
+            with Image.open(path) as img:
+                if img.mode not in ("I;16", "I;16B", "I"):
+                    raise ConfigError(source, key, f"{path} is a {img.mode} PNG, not 16-bit grayscale")
+                data = np.asarray(img, dtype=np.float64)
+            data = np.flipud(data) / 65535.0 * cfg.height_scale  # image row 0 is the top: the highest y
+        else:
+            raise ConfigError(source, key, f"{path}: unsupported heightmap format {suffix!r} (use .npy or .png)")
+    except ConfigError:
+        raise
+    except Exception as exc:  # numpy / PIL say what is wrong with the file
+        raise ConfigError(source, key, f"cannot read heightmap {path}: {exc}") from None
+    if data.dtype.kind not in "fiu" or data.ndim != 2:
+        raise ConfigError(source, key, f"{path} must hold a 2-D array of heights (got shape {data.shape}, dtype {data.dtype})")
+    if min(data.shape) < 2:
+        raise ConfigError(source, key, f"{path} must be at least 2 x 2 (got {data.shape})")
+    if not np.all(np.isfinite(data)):
+        raise ConfigError(source, key, f"{path} holds {int(np.sum(~np.isfinite(data)))} non-finite heights (NaN or inf)")
+    return np.asarray(data, dtype=np.float64)
+
+
+GENERATORS = {
+    FlatTerrain: flat,
+    SlopeTerrain: slope,
+    RampsTerrain: ramps,
+    IrregularTerrain: irregular,
+    StepsTerrain: steps,
+    ObstaclesTerrain: obstacles,
+}
+
+
+def kind_fields(kind: str) -> list[str]:
+    return [f.name for f in dataclasses.fields(KINDS[kind])]

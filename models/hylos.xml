@@ -1,0 +1,208 @@
+<!--
+  Hylos: 16-DoF wheel-legged robot (Grand, Ben Amar, Plumet, Bidaud, ICRA 2004).
+  The single source of truth for geometry, masses, joint and actuator limits:
+  the controller reads its kinematic parameters from the compiled model.
+  Modelling decisions and what each number rests on: models/README.md.
+
+  Frames: platform frame R = (G, x forward, y left, z up), G at the platform centre.
+  Per leg <leg> in {fl, fr, rl, rr}:
+    <leg>_alpha  hip,      about the platform y axis (rear legs: -y, mirrored)
+    <leg>_beta   knee,     about the platform y axis (rear legs: -y, mirrored)
+    <leg>_gamma  steering, about the shank axis through the wheel centre (+ turns left)
+    <leg>_omega  wheel,    about the axle (+ rolls forward)
+  alpha is measured from the horizontal, positive downward; beta from the thigh.
+  Equal angles on all legs give a stance symmetric about the y-z plane.
+-->
+<mujoco model="hylos">
+  <compiler angle="radian" autolimits="true"/>
+
+  <option timestep="0.001" integrator="implicitfast"/>
+
+  <default>
+    <default class="hylos">
+      <geom contype="0" conaffinity="0"/>
+      <default class="visual">
+        <geom group="2" contype="0" conaffinity="0" density="0"/>
+      </default>
+      <default class="collision">
+        <!-- robot geoms collide with the terrain only (terrain: contype 0, conaffinity 1) -->
+        <geom group="3" contype="1" conaffinity="0" condim="3" friction="1.0 0.005 0.0001"/>
+        <default class="wheel_collision">
+          <geom type="sphere" size="0.05" solref="0.01 1" solimp="0.95 0.99 0.001"/>
+        </default>
+      </default>
+      <default class="hip">
+        <joint range="-0.6 1.3" damping="0.5" armature="0.05"/>
+        <velocity kv="300" ctrlrange="-1.0 1.0" forcerange="-25 25"/>
+      </default>
+      <default class="knee">
+        <joint range="0.2 2.6" damping="0.5" armature="0.05"/>
+        <velocity kv="300" ctrlrange="-1.0 1.0" forcerange="-25 25"/>
+      </default>
+      <default class="steer">
+        <joint range="-2.0 2.0" damping="0.05" armature="0.005"/>
+        <velocity kv="20" ctrlrange="-3.0 3.0" forcerange="-3 3"/>
+      </default>
+      <default class="wheel">
+        <joint damping="0.01" armature="0.002"/>
+        <velocity kv="10" ctrlrange="-12.0 12.0" forcerange="-4 4"/>
+      </default>
+    </default>
+  </default>
+
+  <asset>
+    <material name="body" rgba="0.85 0.55 0.15 1"/>
+    <material name="link" rgba="0.25 0.25 0.28 1"/>
+    <material name="tyre" rgba="0.1 0.1 0.1 1"/>
+  </asset>
+
+  <worldbody>
+    <body name="platform" pos="0 0 0.30176" childclass="hylos">
+      <freejoint name="root"/>
+      <inertial pos="0 0 0" mass="4.5" diaginertia="0.0375 0.06375 0.09375"/>
+      <geom name="platform_visual" class="visual" type="box" size="0.2 0.15 0.05" material="body"/>
+      <geom name="platform_collision" class="collision" type="box" size="0.2 0.15 0.05"/>
+      <site name="imu" pos="0 0 0" size="0.01"/>
+
+      <!-- front left -->
+      <body name="fl_thigh" pos="0.12 0.22 0">
+        <joint name="fl_alpha" class="hip" axis="0 1 0"/>
+        <inertial pos="0.1 0 0" mass="0.9" diaginertia="0.0002 0.003 0.003"/>
+        <geom class="visual" type="capsule" size="0.02" fromto="0 0 0 0.2 0 0" material="link"/>
+        <body name="fl_shank" pos="0.2 0 0">
+          <joint name="fl_beta" class="knee" axis="0 1 0"/>
+          <inertial pos="0.1 0 0" mass="0.6" diaginertia="0.0001 0.002 0.002"/>
+          <geom class="visual" type="capsule" size="0.015" fromto="0 0 0 0.2 0 0" material="link"/>
+          <body name="fl_steer" pos="0.2 0 0" quat="0.70710678 0 -0.70710678 0">
+            <joint name="fl_gamma" class="steer" axis="0 0 1"/>
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.0001 0.0001 0.0001"/>
+            <body name="fl_wheel">
+              <joint name="fl_omega" class="wheel" axis="0 1 0"/>
+              <inertial pos="0 0 0" mass="0.3" diaginertia="0.0002 0.000375 0.0002"/>
+              <geom class="visual" type="cylinder" size="0.05 0.02" zaxis="0 1 0" material="tyre"/>
+              <geom name="fl_wheel_collision" class="wheel_collision"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <!-- front right -->
+      <body name="fr_thigh" pos="0.12 -0.22 0">
+        <joint name="fr_alpha" class="hip" axis="0 1 0"/>
+        <inertial pos="0.1 0 0" mass="0.9" diaginertia="0.0002 0.003 0.003"/>
+        <geom class="visual" type="capsule" size="0.02" fromto="0 0 0 0.2 0 0" material="link"/>
+        <body name="fr_shank" pos="0.2 0 0">
+          <joint name="fr_beta" class="knee" axis="0 1 0"/>
+          <inertial pos="0.1 0 0" mass="0.6" diaginertia="0.0001 0.002 0.002"/>
+          <geom class="visual" type="capsule" size="0.015" fromto="0 0 0 0.2 0 0" material="link"/>
+          <body name="fr_steer" pos="0.2 0 0" quat="0.70710678 0 -0.70710678 0">
+            <joint name="fr_gamma" class="steer" axis="0 0 1"/>
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.0001 0.0001 0.0001"/>
+            <body name="fr_wheel">
+              <joint name="fr_omega" class="wheel" axis="0 1 0"/>
+              <inertial pos="0 0 0" mass="0.3" diaginertia="0.0002 0.000375 0.0002"/>
+              <geom class="visual" type="cylinder" size="0.05 0.02" zaxis="0 1 0" material="tyre"/>
+              <geom name="fr_wheel_collision" class="wheel_collision"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <!-- rear left: mirrored, hip and knee axes along -y -->
+      <body name="rl_thigh" pos="-0.12 0.22 0">
+        <joint name="rl_alpha" class="hip" axis="0 -1 0"/>
+        <inertial pos="-0.1 0 0" mass="0.9" diaginertia="0.0002 0.003 0.003"/>
+        <geom class="visual" type="capsule" size="0.02" fromto="0 0 0 -0.2 0 0" material="link"/>
+        <body name="rl_shank" pos="-0.2 0 0">
+          <joint name="rl_beta" class="knee" axis="0 -1 0"/>
+          <inertial pos="-0.1 0 0" mass="0.6" diaginertia="0.0001 0.002 0.002"/>
+          <geom class="visual" type="capsule" size="0.015" fromto="0 0 0 -0.2 0 0" material="link"/>
+          <body name="rl_steer" pos="-0.2 0 0" quat="0.70710678 0 0.70710678 0">
+            <joint name="rl_gamma" class="steer" axis="0 0 1"/>
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.0001 0.0001 0.0001"/>
+            <body name="rl_wheel">
+              <joint name="rl_omega" class="wheel" axis="0 1 0"/>
+              <inertial pos="0 0 0" mass="0.3" diaginertia="0.0002 0.000375 0.0002"/>
+              <geom class="visual" type="cylinder" size="0.05 0.02" zaxis="0 1 0" material="tyre"/>
+              <geom name="rl_wheel_collision" class="wheel_collision"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <!-- rear right: mirrored -->
+      <body name="rr_thigh" pos="-0.12 -0.22 0">
+        <joint name="rr_alpha" class="hip" axis="0 -1 0"/>
+        <inertial pos="-0.1 0 0" mass="0.9" diaginertia="0.0002 0.003 0.003"/>
+        <geom class="visual" type="capsule" size="0.02" fromto="0 0 0 -0.2 0 0" material="link"/>
+        <body name="rr_shank" pos="-0.2 0 0">
+          <joint name="rr_beta" class="knee" axis="0 -1 0"/>
+          <inertial pos="-0.1 0 0" mass="0.6" diaginertia="0.0001 0.002 0.002"/>
+          <geom class="visual" type="capsule" size="0.015" fromto="0 0 0 -0.2 0 0" material="link"/>
+          <body name="rr_steer" pos="-0.2 0 0" quat="0.70710678 0 0.70710678 0">
+            <joint name="rr_gamma" class="steer" axis="0 0 1"/>
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.0001 0.0001 0.0001"/>
+            <body name="rr_wheel">
+              <joint name="rr_omega" class="wheel" axis="0 1 0"/>
+              <inertial pos="0 0 0" mass="0.3" diaginertia="0.0002 0.000375 0.0002"/>
+              <geom class="visual" type="cylinder" size="0.05 0.02" zaxis="0 1 0" material="tyre"/>
+              <geom name="rr_wheel_collision" class="wheel_collision"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <velocity name="fl_alpha" joint="fl_alpha" class="hip"/>
+    <velocity name="fl_beta" joint="fl_beta" class="knee"/>
+    <velocity name="fl_gamma" joint="fl_gamma" class="steer"/>
+    <velocity name="fl_omega" joint="fl_omega" class="wheel"/>
+    <velocity name="fr_alpha" joint="fr_alpha" class="hip"/>
+    <velocity name="fr_beta" joint="fr_beta" class="knee"/>
+    <velocity name="fr_gamma" joint="fr_gamma" class="steer"/>
+    <velocity name="fr_omega" joint="fr_omega" class="wheel"/>
+    <velocity name="rl_alpha" joint="rl_alpha" class="hip"/>
+    <velocity name="rl_beta" joint="rl_beta" class="knee"/>
+    <velocity name="rl_gamma" joint="rl_gamma" class="steer"/>
+    <velocity name="rl_omega" joint="rl_omega" class="wheel"/>
+    <velocity name="rr_alpha" joint="rr_alpha" class="hip"/>
+    <velocity name="rr_beta" joint="rr_beta" class="knee"/>
+    <velocity name="rr_gamma" joint="rr_gamma" class="steer"/>
+    <velocity name="rr_omega" joint="rr_omega" class="wheel"/>
+  </actuator>
+
+  <sensor>
+    <accelerometer name="imu_acc" site="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+    <jointpos name="fl_alpha_pos" joint="fl_alpha"/>
+    <jointpos name="fl_beta_pos" joint="fl_beta"/>
+    <jointpos name="fl_gamma_pos" joint="fl_gamma"/>
+    <jointpos name="fl_omega_pos" joint="fl_omega"/>
+    <jointpos name="fr_alpha_pos" joint="fr_alpha"/>
+    <jointpos name="fr_beta_pos" joint="fr_beta"/>
+    <jointpos name="fr_gamma_pos" joint="fr_gamma"/>
+    <jointpos name="fr_omega_pos" joint="fr_omega"/>
+    <jointpos name="rl_alpha_pos" joint="rl_alpha"/>
+    <jointpos name="rl_beta_pos" joint="rl_beta"/>
+    <jointpos name="rl_gamma_pos" joint="rl_gamma"/>
+    <jointpos name="rl_omega_pos" joint="rl_omega"/>
+    <jointpos name="rr_alpha_pos" joint="rr_alpha"/>
+    <jointpos name="rr_beta_pos" joint="rr_beta"/>
+    <jointpos name="rr_gamma_pos" joint="rr_gamma"/>
+    <jointpos name="rr_omega_pos" joint="rr_omega"/>
+  </sensor>
+
+  <!-- nominal posture: alpha = 15 deg, beta = 75 deg (shank vertical), platform level;
+       G = l1 sin(alpha) + l2 + rw = 0.30176 m above flat ground at z = 0 -->
+  <keyframe>
+    <key name="home"
+      qpos="0 0 0.30176 1 0 0 0
+            0.261799 1.308997 0 0
+            0.261799 1.308997 0 0
+            0.261799 1.308997 0 0
+            0.261799 1.308997 0 0"
+      ctrl="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
+  </keyframe>
+</mujoco>

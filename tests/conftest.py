@@ -1,0 +1,38 @@
+import mujoco
+import numpy as np
+import pytest
+
+from hylos_sim.kinematics import LEGS
+from hylos_sim.model import Indices, build_model, robot_params
+
+
+@pytest.fixture(scope="session")
+def flat_model():
+    return build_model(None, 0.001)
+
+
+@pytest.fixture(scope="session")
+def params(flat_model):
+    return robot_params(flat_model)
+
+
+def random_configuration(params, rng):
+    """Random leg angles inside a well-conditioned part of the joint ranges, and a random steering."""
+    alpha = rng.uniform(-0.3, 0.9, 4)
+    beta = rng.uniform(0.6, 1.9, 4)
+    gamma = rng.uniform(-1.0, 1.0, 4)
+    return alpha, beta, gamma
+
+
+def set_configuration(m, d, alpha, beta, gamma, quat=(1, 0, 0, 0), pos=(0.0, 0.0, 0.5)):
+    idx = Indices(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[idx.root_qpos:idx.root_qpos + 3] = pos
+    d.qpos[idx.root_qpos + 3:idx.root_qpos + 7] = np.asarray(quat) / np.linalg.norm(quat)
+    for i, leg in enumerate(LEGS):
+        d.qpos[m.joint(f"{leg}_alpha").qposadr[0]] = alpha[i]
+        d.qpos[m.joint(f"{leg}_beta").qposadr[0]] = beta[i]
+        d.qpos[m.joint(f"{leg}_gamma").qposadr[0]] = gamma[i]
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    return idx
