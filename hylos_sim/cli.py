@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -97,7 +98,8 @@ def cmd_run(args) -> int:
     if written:
         print(f"recording: {written}")
     if args.json:
-        _write_json(Path(args.json), {"scenario": sc.name, "metrics": metrics,
+        _write_json(Path(args.json), {"scenario": sc.name,
+                                      "metrics": {k: (v if math.isfinite(v) else None) for k, v in metrics.items()},
                                       "bounds_broken": [str(f) for f in failures],
                                       "error": None if error is None else str(error)})
     if error is not None:

@@ -65,29 +65,24 @@ def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_pr
                    min_speed: float) -> np.ndarray:
     """Eq. 11 / 15: the steering angle that turns the axle perpendicular to V.
 
-    Of the two solutions gamma* and gamma* + pi, the one nearest the
-    previous angle within the joint range (no 180 degree flips: the wheel rate changes sign
-    instead). Where |V| < ``min_speed`` the previous angle is kept.
+    Of the solutions gamma* + k pi, the one nearest the previous angle within the joint range
+    (no 180 degree flips: the wheel rate changes sign instead). Where |V| < ``min_speed`` the
+    previous angle is kept.
     """
-    # V in the steering body frame (before gamma): the axle there is (-sin g, cos g, 0) for axis z
-    Vs = np.einsum("lji,lj->li", state.steer_rot, V)
-    gamma = np.array(gamma_prev, float, copy=True)
-    lo, hi = params.joint_range[:, 2, 0], params.joint_range[:, 2, 1]
-    for i in range(4):
-        ax = params.steer_axis[i]
-        # heading direction in the steering frame at gamma: R(ax, gamma) @ (axle x ax)
-        h0 = cross(params.wheel_axis[i], ax)
-        h1 = cross(ax, h0)
-        vx, vy = Vs[i] @ h0, Vs[i] @ h1
-        if np.hypot(vx, vy) < min_speed:
-            continue
-        base = np.arctan2(vy, vx)
-        cands = base + np.pi * np.arange(-3, 4)
-        ok = cands[(cands >= lo[i]) & (cands <= hi[i])]
-        if ok.size == 0:
-            ok = np.clip(cands, lo[i], hi[i])
-        gamma[i] = ok[np.argmin(np.abs(ok - gamma_prev[i]))]
-    return gamma
+    gamma_prev = np.asarray(gamma_prev, float)
+    Vs = np.einsum("lji,lj->li", state.steer_rot, V)  # V in the steering body frame, before gamma
+    # heading directions at gamma = 0 and 90 deg in that frame: axle x axis, and axis x that
+    h0 = cross(params.wheel_axis, params.steer_axis)
+    h1 = cross(params.steer_axis, h0)
+    vx, vy = np.einsum("li,li->l", Vs, h0), np.einsum("li,li->l", Vs, h1)
+    base = np.arctan2(vy, vx)
+    cands = base[:, None] + np.pi * np.arange(-3, 4)[None, :]
+    lo, hi = params.joint_range[:, 2, :1], params.joint_range[:, 2, 1:]
+    inside = (cands >= lo) & (cands <= hi)
+    cands = np.where(inside.any(axis=1, keepdims=True), cands, np.clip(cands, lo, hi))
+    cost = np.where(inside | ~inside.any(axis=1, keepdims=True), np.abs(cands - gamma_prev[:, None]), np.inf)
+    best = cands[np.arange(4), np.argmin(cost, axis=1)]
+    return np.where(np.hypot(vx, vy) < min_speed, gamma_prev, best)
 
 
 def wheel_rate(state: LegState, params: RobotParams, gamma: np.ndarray, normals: np.ndarray,

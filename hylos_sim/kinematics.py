@@ -64,26 +64,44 @@ def cross(a, b) -> np.ndarray:
     """a x b over the last axis of (..., 3) arrays; several times faster than np.cross on small arrays."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def skew(a: np.ndarray) -> np.ndarray:
     """The cross-product matrix [a]x, with [a]x b = a x b (the paper's S(a) is its transpose)."""
     a = np.asarray(a, float)
-    z = np.zeros_like(a[..., 0])
-    return np.stack([np.stack([z, -a[..., 2], a[..., 1]], -1),
-                     np.stack([a[..., 2], z, -a[..., 0]], -1),
-                     np.stack([-a[..., 1], a[..., 0], z], -1)], -2)
+    k = np.zeros(a.shape + (3,))
+    k[..., 0, 1], k[..., 0, 2] = -a[..., 2], a[..., 1]
+    k[..., 1, 0], k[..., 1, 2] = a[..., 2], -a[..., 0]
+    k[..., 2, 0], k[..., 2, 1] = -a[..., 1], a[..., 0]
+    return k
+
+
+_SKEW_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _skew_pair(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """[a]x and [a]x^2, cached: the joint axes are constants of the model."""
+    key = axis.tobytes() + str(axis.shape).encode()
+    pair = _SKEW_CACHE.get(key)
+    if pair is None:
+        k = skew(axis)
+        pair = _SKEW_CACHE[key] = (k, k @ k)
+    return pair
 
 
 def axis_rotation(axis: np.ndarray, angle) -> np.ndarray:
     """Rotation matrices about unit ``axis`` (..., 3) by ``angle`` (...) (Rodrigues)."""
-    axis = np.asarray(axis, float)
+    axis = np.ascontiguousarray(axis, float)
     angle = np.asarray(angle, float)[..., None, None]
-    k = skew(axis)
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+    k, k2 = _skew_pair(axis)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k2
 
 
 def rot_x(a):
@@ -214,7 +232,7 @@ def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np
     """
     p = np.asarray(points, float)
     centred = p - p.mean(axis=0)
-    n = np.linalg.svd(centred)[2][-1]
+    n = np.linalg.eigh(centred.T @ centred)[1][:, 0]  # smallest principal direction
     up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float)
     return n if n @ up >= 0 else -n
 

@@ -84,11 +84,12 @@ def traces(sim: "Simulation") -> dict[str, np.ndarray]:
 
 
 def _max(a) -> float:
-    return float(np.max(a)) if len(a) else 0.0
+    """Largest value; NaN when there is no sample (a run that ended before the settle time)."""
+    return float(np.max(a)) if len(a) else float("nan")
 
 
 def _rms(a) -> float:
-    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else 0.0
+    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
 
 
 def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Series]]:
@@ -110,7 +111,7 @@ def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Serie
     m["ground_pitch_max_deg"], m["ground_roll_max_deg"] = _max(gp), _max(gr)
     steepest = max(m["ground_pitch_max_deg"], m["ground_roll_max_deg"])
     tilt = max(m["pitch_error_max_deg"], m["roll_error_max_deg"])
-    m["tilt_ratio"] = tilt / steepest if steepest > 0.5 else 0.0
+    m["tilt_ratio"] = tilt / steepest if steepest > 0.5 else (0.0 if np.isfinite(steepest) else float("nan"))
 
     path = sim.path
     xt = path.cross_track(tr["x"][after], tr["y"][after]) if after.any() else np.zeros(0)
@@ -123,22 +124,22 @@ def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Serie
     m["final_distance_m"] = float(np.hypot(tr["x"][-1] - path.x[-1], tr["y"][-1] - path.y[-1]))
     m["distance_m"] = float(np.sum(np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))))
 
-    slip = log.view("slip")[after]
+    slip = log.slip()[after]
     contact = np.isfinite(slip)
     m["slip_max_mps"] = _max(slip[contact])
     m["slip_rms_mps"] = _rms(slip[contact])
     s["slip_max_mps"] = Series(ta, np.nanmax(np.where(contact, slip, 0.0), axis=1) if len(ta) else np.zeros(0))
-    fn = log.view("normal_force")[after]
-    m["normal_force_min_n"] = float(np.min(fn)) if len(fn) else 0.0
+    fn = log.normal_force()[after]
+    m["normal_force_min_n"] = float(np.min(fn)) if len(fn) else float("nan")
     s["normal_force_min_n"] = Series(ta, fn.min(axis=1) if len(fn) else np.zeros(0))
     dt = 1.0 / sim.scenario.run.sample_rate
     m["airborne_time_s"] = float(np.sum(np.any(fn <= 0.0, axis=1)) * dt)
     s["airborne_time_s"] = Series(ta, np.cumsum(np.any(fn <= 0.0, axis=1)) * dt)
 
     margin_t, margin = stability_margins(sim, after)
-    m["stability_margin_min"] = float(np.min(margin)) if len(margin) else 0.0
+    m["stability_margin_min"] = float(np.min(margin)) if len(margin) else float("nan")
     s["stability_margin_min"] = Series(margin_t, margin)
-    m["energy_j"] = float(np.sum(log.view("power")) * dt)
+    m["energy_j"] = float(np.sum(log.power()) * dt)
     m["sim_time_s"] = float(t[-1]) if len(t) else 0.0
     return m, s
 
@@ -170,6 +171,8 @@ class BoundFailure:
     time: float | None  # when the series first crossed the bound (None: a whole-run figure)
 
     def __str__(self) -> str:
+        if not np.isfinite(self.value):
+            return f"{self.name}: no samples after the settle time (the run ended first)"
         when = f" at t = {self.time:.2f} s" if self.time is not None else " over the run"
         op = "above the max" if self.kind == "max" else "below the min"
         return f"{self.name} = {self.value:.4g} {op} {self.bound:g}{when}"
@@ -182,12 +185,15 @@ WHOLE_RUN = {"pitch_error_rms_deg", "roll_error_rms_deg", "cross_track_rms_m", "
 
 def check_bounds(metrics: dict[str, float], series: dict[str, Series], bmax: dict[str, float],
                  bmin: dict[str, float]) -> list[BoundFailure]:
-    """Bounds that a run broke, each with the value and the time it first broke."""
+    """Bounds that a run broke, each with the value and the time it first broke.
+
+    A metric with no samples (NaN: the run ended before the settle time) breaks its bound.
+    """
     out = []
     for kind, table in (("max", bmax), ("min", bmin)):
         for name, bound in table.items():
             value = metrics[name]
-            broken = value > bound if kind == "max" else value < bound
+            broken = not np.isfinite(value) or (value > bound if kind == "max" else value < bound)
             if not broken:
                 continue
             when = None

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .kinematics import euler_from_matrix
+from .kinematics import LEGS, euler_from_matrix
 from .model import Indices
 from .scenario import SensorsConfig
 
@@ -71,26 +71,23 @@ class Inclinometer:
         self.sample_dt = sample_dt
         self.gain = 1.0 - np.exp(-2 * np.pi * cfg.cutoff_hz * sample_dt)  # first-order low-pass
         self.filtered: np.ndarray | None = None
-        self._vel = np.zeros(6)
         self._v_prev: np.ndarray | None = None
-
-    def _site_velocity(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
-        mujoco.mj_objectVelocity(self._m, d, mujoco.mjtObj.mjOBJ_SITE, idx.imu_site, self._vel, 0)
-        return self._vel[3:].copy()
-
-    def bind(self, m: mujoco.MjModel) -> None:
-        self._m = m
+        self._g = np.array([0.0, 0.0, GRAVITY])
 
     def sample(self, d: mujoco.MjData, idx: Indices) -> None:
         """Feed one averaged accelerometer sample (called every sample period)."""
         if self.cfg.mode == "ideal":
             return
         R = d.site_xmat[idx.imu_site].reshape(3, 3)
-        v = self._site_velocity(d, idx)
+        # velocity of the site: cvel is (rot, lin) about the robot's COM, world-aligned
+        cv = d.cvel[idx.platform]
+        r = d.site_xpos[idx.imu_site] - d.subtree_com[idx.platform]
+        w = cv[:3]
+        v = cv[3:] + np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
         if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
-            self.filtered = R.T @ np.array([0.0, 0.0, GRAVITY])
+            self.filtered = R.T @ self._g
         else:
-            f = R.T @ ((v - self._v_prev) / self.sample_dt + np.array([0.0, 0.0, GRAVITY]))
+            f = ((v - self._v_prev) * (1.0 / self.sample_dt) + self._g) @ R
             self.filtered += self.gain * (f - self.filtered)
         self._v_prev = v
 
@@ -141,29 +138,21 @@ class Localisation:
         return float(x + self.drift[0] + nxy[0]), float(y + self.drift[1] + nxy[1]), float(theta + nth)
 
 
-def wheel_contact_forces(m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> np.ndarray:
-    """Total ground force on each wheel, world frame, shape (4, 3)."""
-    out = np.zeros((4, 3))
-    f6 = np.zeros(6)
-    geoms = list(idx.wheel_geoms)
-    for k in range(d.ncon):
-        c = d.contact[k]
-        for sign, g in ((1.0, c.geom2), (-1.0, c.geom1)):
-            if g in geoms:
-                mujoco.mj_contactForce(m, d, k, f6)
-                frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2; force on geom2 is +
-                out[geoms.index(g)] += sign * (frame.T @ f6[:3])
-    return out
-
-
 class ForceSensors:
-    def __init__(self, cfg, rng: np.random.Generator):
+    """3-axis force sensor at each wheel: the ground's force on the wheel, in the platform frame.
+
+    Read from the model's ``<leg>_contact`` sensors (net contact force, world-aligned, as the
+    wheel pushes on the ground), with white noise.
+    """
+
+    def __init__(self, m: mujoco.MjModel, cfg, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
+        self.adr = np.array([m.sensor(f"{leg}_contact").adr[0] for leg in LEGS])[:, None] + np.arange(1, 4)
 
     def read(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         R = d.xmat[idx.platform].reshape(3, 3)
-        f = wheel_contact_forces(m, d, idx) @ R  # world -> platform frame: R^T f
+        f = -d.sensordata[self.adr] @ R  # world -> platform frame: R^T f
         return f + self.cfg.noise * self.rng.standard_normal(f.shape)
 
 
@@ -172,10 +161,9 @@ class SensorSuite:
 
     def __init__(self, m: mujoco.MjModel, cfg: SensorsConfig, sample_dt: float, rng: np.random.Generator):
         self.inclinometer = Inclinometer(cfg.inclinometer, sample_dt, rng)
-        self.inclinometer.bind(m)
         self.encoders = Encoders(cfg.encoders, rng)
         self.localisation = Localisation(cfg.localisation, rng)
-        self.force = ForceSensors(cfg.force, rng) if cfg.force.enabled else None
+        self.force = ForceSensors(m, cfg.force, rng) if cfg.force.enabled else None
 
     def sample(self, d: mujoco.MjData, idx: Indices) -> None:
         self.inclinometer.sample(d, idx)

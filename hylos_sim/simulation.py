@@ -108,7 +108,7 @@ class Simulation:
         self.controller = PaperController(self.params, sc.controller, self.path, 1.0 / run.control_rate)
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
-        self.truth = TruthLog(self.model, self.n_ticks * (run.steps_per_control // run.steps_per_sample) + 2)
+        self.truth = TruthLog(self.model, self.idx, self.n_ticks * (run.steps_per_control // run.steps_per_sample) + 2)
         self.ticks = TickLog()
         self._sampler = TruthSampler(self.model, self.idx, self.truth)
         self._schedule = self._make_schedule(run.steps_per_control, run.steps_per_sample, run.latency_steps)

@@ -49,8 +49,8 @@ class FlatTerrain(TerrainBase):
 
 @dataclass
 class SlopeTerrain(TerrainBase):
-    pitch_deg: float = field(0.0, unit="deg", doc="ground pitch (positive: falls along +x)", ge=-40.0, le=40.0)
-    roll_deg: float = field(0.0, unit="deg", doc="ground roll (positive: rises along +y)", ge=-40.0, le=40.0)
+    pitch_deg: float = field(0.0, unit="deg", doc="ground pitch (positive: falls along +x)", ge=-60.0, le=60.0)
+    roll_deg: float = field(0.0, unit="deg", doc="ground roll (positive: rises along +y)", ge=-60.0, le=60.0)
 
 
 @dataclass

@@ -192,6 +192,12 @@
     <jointpos name="rr_beta_pos" joint="rr_beta"/>
     <jointpos name="rr_gamma_pos" joint="rr_gamma"/>
     <jointpos name="rr_omega_pos" joint="rr_omega"/>
+    <!-- wheel-ground contact: net force (world-aligned), contact point; the 3-axis wheel force
+         sensors of scenarios that enable them, and ground truth for metrics -->
+    <contact name="fl_contact" geom1="fl_wheel_collision" data="found force pos" reduce="netforce"/>
+    <contact name="fr_contact" geom1="fr_wheel_collision" data="found force pos" reduce="netforce"/>
+    <contact name="rl_contact" geom1="rl_wheel_collision" data="found force pos" reduce="netforce"/>
+    <contact name="rr_contact" geom1="rr_wheel_collision" data="found force pos" reduce="netforce"/>
   </sensor>
 
   <!-- nominal posture: alpha = 15 deg, beta = 75 deg (shank vertical), platform level;

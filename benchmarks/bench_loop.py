@@ -1,0 +1,59 @@
+"""Physics speed per terrain, and the closed loop's real-time factor next to bare mj_step.
+
+Prints ratios measured in this one run (the machine is shared: compare within a run, not across).
+
+    python benchmarks/bench_loop.py [--seconds 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+
+from hylos_sim import Simulation
+from hylos_sim.scenario import SCENARIO_DIR
+
+TERRAINS = ["flat", "paper_course", "irregular", "uphill_15", "side_slope_15", "steps", "obstacles"]
+
+
+def bare_rate(sim: Simulation, steps: int) -> float:
+    """mj_step alone, in chunks of one control period, on the scenario's model and state."""
+    m, d = sim.model, sim.data
+    n = sim.scenario.run.steps_per_control
+    t0 = time.perf_counter()
+    for _ in range(steps // n):
+        mujoco.mj_step(m, d, nstep=n)
+    return (steps // n) * n / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per measurement")
+    args = ap.parse_args()
+    base = SCENARIO_DIR / "flat_line.toml"
+    print(f"bare mj_step per terrain (physics_dt 1 ms, {args.seconds:g} s simulated, robot driving the path):")
+    print(f"  {'terrain':<15} {'cells':>8} {'steps/s':>9} {'x real time':>12}")
+    for name in TERRAINS:
+        sim = Simulation.from_file(base, {"terrain": {"name": name}, "start.x": -1.0, "path.length": 1.0})
+        for _ in range(20):
+            sim.step_control()
+        rate = bare_rate(sim, int(args.seconds / sim.scenario.run.physics_dt))
+        print(f"  {name:<15} {sim.model.hfield_nrow[0] * sim.model.hfield_ncol[0]:>8} {rate:>9.0f} {rate * sim.scenario.run.physics_dt:>11.1f}x")
+
+    print("\nclosed loop (sensors + controller + ground truth, no recording) vs bare mj_step, same model and steps:")
+    sc = SCENARIO_DIR / "paper_slopes.toml"
+    loop = Simulation.from_file(sc, {"run.duration": args.seconds})
+    t0 = time.perf_counter()
+    loop.run()
+    wall = time.perf_counter() - t0
+    bare = Simulation.from_file(sc, {"run.duration": args.seconds})
+    rate = bare_rate(bare, int(args.seconds / bare.scenario.run.physics_dt))
+    loop_rtf, bare_rtf = args.seconds / wall, rate * bare.scenario.run.physics_dt
+    print(f"  paper_slopes: closed loop {loop_rtf:.1f}x real time, bare mj_step {bare_rtf:.1f}x, ratio {loop_rtf / bare_rtf:.2f}")
+
+
+if __name__ == "__main__":
+    main()

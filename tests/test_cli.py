@@ -1,0 +1,87 @@
+"""The hylos-sim command line, run as a user runs it: in a subprocess."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hylos_sim.scenario import SCENARIO_DIR
+
+FLAT = SCENARIO_DIR / "flat_line.toml"
+
+
+def cli(*args, cwd=None, timeout=300):
+    return subprocess.run([sys.executable, "-m", "hylos_sim", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout)
+
+
+def test_run_writes_recording_metrics_and_json(tmp_path):
+    r = cli("run", FLAT, "--json", tmp_path / "m.json", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "flat_line.rrd").stat().st_size > 1000
+    assert not (tmp_path / "flat_line.rrd.tmp").exists()
+    data = json.loads((tmp_path / "m.json").read_text())
+    assert data["scenario"] == "flat_line" and data["error"] is None
+    assert data["metrics"]["sim_time_s"] == pytest.approx(20.0)
+    assert "pitch_error_max_deg" in r.stdout and "recording:" in r.stdout
+
+
+def test_set_overrides_and_no_rrd(tmp_path):
+    r = cli("run", FLAT, "--set", "run.duration=2", "--set", "controller.posture=false", "--no-rrd",
+            "--json", "out.json", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert not list(tmp_path.glob("*.rrd*"))
+    assert json.loads((tmp_path / "out.json").read_text())["metrics"]["sim_time_s"] == pytest.approx(2.0)
+
+
+BAD = [
+    (["run", "missing.toml"], "missing.toml: no such file"),
+    (["run", FLAT, "--set", "run.duration=-3"], "run.duration: must be greater than 0"),
+    (["run", FLAT, "--set", "run.physics_dt=0.5"], "run.physics_dt"),
+    (["run", FLAT, "--set", "run.control_rate=0"], "run.control_rate"),
+    (["run", FLAT, "--set", "terrain.kind=heightmap", "--set", "terrain.file=nope.npy"], "terrain.file: heightmap"),
+    (["run", FLAT, "--set", "nonsense"], "expected key.path=VALUE"),
+    (["run", FLAT, "--set", "path.length=50"], "path: leaves the terrain"),
+]
+
+
+@pytest.mark.parametrize("args,words", BAD)
+def test_bad_input_is_one_line_exit_2_no_traceback_nothing_touched(tmp_path, args, words):
+    old = tmp_path / "flat_line.rrd"
+    old.write_bytes(b"an earlier recording")
+    results = tmp_path / "m.json"
+    results.write_text("{}")
+    r = cli(*args, "--json", results, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert old.read_bytes() == b"an earlier recording" and results.read_text() == "{}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flat_line.rrd", "m.json"]
+
+
+def test_malformed_scenario_file_names_the_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[run]\nduration = = 3\n")
+    r = cli("run", bad, cwd=tmp_path)
+    assert r.returncode == 2 and str(bad) in r.stderr and "not valid TOML" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_check_fails_on_a_broken_bound_and_names_it(tmp_path):
+    r = cli("run", FLAT, "--set", "run.duration=4", "--set", "bounds.max.pitch_error_max_deg=0.0001",
+            "--no-rrd", "--check", "--quiet", cwd=tmp_path)
+    assert r.returncode == 1
+    assert "pitch_error_max_deg" in r.stdout and "above the max 0.0001 at t =" in r.stdout
+
+
+def test_list_shows_scenarios_terrains_and_metrics():
+    r = cli("list")
+    assert r.returncode == 0
+    for name in ("paper_slopes", "flat_line", "paper_course", "irregular"):
+        assert name in r.stdout
+    assert "the paper's experiment" in r.stdout
+    r = cli("list", "--metrics")
+    assert "pitch_error_max_deg" in r.stdout and "deg" in r.stdout

@@ -1,0 +1,98 @@
+"""Sensors: the inclinometer reads the platform tilt at rest; encoders quantise; noise is seeded."""
+
+import numpy as np
+import pytest
+
+from hylos_sim import Simulation
+from hylos_sim.kinematics import attitude
+from hylos_sim.sensors import tilt_from_specific_force
+
+SLOPE = {"terrain.kind": "slope", "terrain.pitch_deg": -10.0, "terrain.roll_deg": 6.0, "terrain.size": [6.0, 4.0],
+         "terrain.cell": 0.1, "path.start_delay": 1000.0, "run.duration": 4.0}
+MINIMAL = """
+[terrain]
+kind = "flat"
+size = [6.0, 4.0]
+[start]
+x = -1.0
+[path]
+kind = "line"
+length = 1.0
+"""
+
+
+@pytest.fixture
+def scenario_file(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(MINIMAL)
+    return p
+
+
+def test_tilt_from_specific_force_inverts_the_attitude():
+    for psi, phi in [(0.2, -0.1), (-0.3, 0.25), (0.0, 0.0)]:
+        f = attitude(0.7, psi, phi).T @ np.array([0, 0, 9.81])
+        assert tilt_from_specific_force(f) == pytest.approx((phi, psi), abs=1e-12)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.2])
+def test_inclinometer_at_rest_on_a_slope_reads_the_platform_tilt(scenario_file, noise):
+    sim = Simulation.from_file(scenario_file, {**SLOPE, "controller.posture": False,
+                                              "sensors.inclinometer.noise_deg": noise})
+    for _ in range(30):  # settle on the slope
+        sim.step_control()
+    readings = []
+    for _ in range(10):
+        sim.step_control()
+        readings.append(sim.ticks.measured[-1])
+    from hylos_sim.sensors import true_attitude
+    _, psi, phi = true_attitude(sim.data, sim.idx)
+    err = np.degrees(np.asarray(readings) - [phi, psi])
+    assert abs(np.degrees(psi) + 10.0) < 1.0  # resting parallel to the slope
+    tol = 0.05 + 4 * noise
+    assert np.max(np.abs(err)) < tol, err
+
+
+def test_ideal_inclinometer_reads_truth_exactly(scenario_file):
+    from hylos_sim.sensors import true_attitude
+
+    sim = Simulation.from_file(scenario_file, {**SLOPE, "sensors.inclinometer.mode": "ideal", "sensors.inclinometer.noise_deg": 0.0})
+    for _ in range(5):
+        _, psi, phi = true_attitude(sim.data, sim.idx)  # the state the next tick reads
+        sim.step_control()
+        assert sim.ticks.measured[-1] == pytest.approx((phi, psi), abs=1e-12)
+
+
+def test_encoders_are_quantised(scenario_file):
+    sim = Simulation.from_file(scenario_file, {"sensors.encoders.resolution": 0.01})
+    q = sim.sensors.encoders.read(sim.data, sim.idx)
+    np.testing.assert_allclose(q / 0.01, np.round(q / 0.01), atol=1e-9)
+    true = sim.data.sensordata[sim.idx.encoder].reshape(4, 4)[:, :3]
+    assert np.max(np.abs(q - true)) <= 0.005 + 1e-12
+
+
+def test_sensor_noise_is_seeded(scenario_file):
+    over = {"sensors.localisation.noise_xy": 0.01, "sensors.inclinometer.noise_deg": 0.5}
+    reads = []
+    for seed in (1, 1, 2):
+        sim = Simulation.from_file(scenario_file, {**over, "run.seed": seed})
+        m = sim.sensors.read(sim.model, sim.data, sim.idx)
+        reads.append((m.x, m.y, m.phi, m.psi))
+    assert reads[0] == reads[1] and reads[0] != reads[2]
+
+
+def test_localisation_drift_grows_like_a_random_walk(scenario_file):
+    sim = Simulation.from_file(scenario_file, {"sensors.localisation.drift_xy": 0.05, "run.duration": 20.0})
+    sim.run()
+    truth = sim.truth.view("qpos")[::10, :2][: len(sim.ticks)]
+    meas = sim.ticks.array("localisation")[:, :2]
+    err = np.linalg.norm(meas - truth[: len(meas)], axis=1)
+    assert err[-50:].mean() > err[:20].mean()
+    assert err.max() < 0.05 * np.sqrt(20.0) * 5
+
+
+def test_force_sensors_carry_the_robot_weight(scenario_file):
+    sim = Simulation.from_file(scenario_file, {"sensors.force.enabled": True, "sensors.force.noise": 0.0})
+    for _ in range(10):
+        sim.step_control()
+    f = sim.sensors.force.read(sim.model, sim.data, sim.idx)
+    assert f.sum(axis=0)[2] == pytest.approx(sim.params.total_mass * 9.81, rel=0.05)

@@ -1,0 +1,94 @@
+"""The closed loop through the Python API: runs, determinism, failure handling."""
+
+import numpy as np
+import pytest
+
+from hylos_sim import Simulation, SimulationError
+from hylos_sim.scenario import SCENARIO_DIR
+
+FLAT = SCENARIO_DIR / "flat_line.toml"
+
+
+def test_a_20_s_scenario_runs_headless_through_the_api():
+    sim = Simulation.from_file(FLAT)
+    assert sim.scenario.run.duration == 20.0
+    assert sim.model.nu == 16 and sim.data.time == 0.0
+    result = sim.run()
+    assert result.ok
+    assert sim.time == pytest.approx(20.0)
+    m = result.metrics
+    assert all(isinstance(v, float) for v in m.values())
+    assert m["distance_m"] == pytest.approx(2.5, abs=0.15)  # the path is 2.5 m long
+    assert m["final_distance_m"] < 0.05
+    assert m["cross_track_max_m"] < 0.02
+    assert m["pitch_error_max_deg"] < 1.0 and m["roll_error_max_deg"] < 1.0
+
+
+def test_step_control_advances_one_control_period_and_ends():
+    sim = Simulation.from_file(FLAT, {"run.duration": 0.5})
+    times = []
+    while sim.step_control():
+        times.append(sim.time)
+    times.append(sim.time)
+    np.testing.assert_allclose(np.diff([0.0] + times), 0.1, atol=1e-9)
+    assert not sim.step_control()
+    assert len(sim.ticks) == 5
+    assert sim.truth.n == 1 + 5 * 10  # ground truth at 100 Hz
+
+
+def test_same_scenario_and_seed_give_the_same_traces():
+    over = {"run.duration": 6.0, "sensors.inclinometer.noise_deg": 0.3, "sensors.localisation.noise_xy": 0.005}
+    a, b = Simulation.from_file(FLAT, over), Simulation.from_file(FLAT, over)
+    a.run(), b.run()
+    np.testing.assert_array_equal(a.truth.view("qpos"), b.truth.view("qpos"))
+    np.testing.assert_array_equal(a.ticks.array("targets"), b.ticks.array("targets"))
+    c = Simulation.from_file(FLAT, {**over, "run.seed": 9})
+    c.run()
+    assert not np.array_equal(a.ticks.array("targets"), c.ticks.array("targets"))
+
+
+def test_robot_starts_resting_on_the_terrain_wherever_its_height():
+    for dz in (0.0, 1.7):
+        over = {"terrain.kind": "slope", "terrain.pitch_deg": -12.0, "terrain.roll_deg": 5.0, "run.duration": 1.0,
+                "start.x": -1.0 + dz, "terrain.size": [8.0, 4.0]}
+        sim = Simulation.from_file(FLAT, over)
+        sim.run()
+        fn = sim.truth.view("normal_force")[-1]
+        assert np.all(fn > 5.0), fn  # all four wheels loaded
+        assert sim.truth.view("qpos")[-1, 2] - sim.truth.view("qpos")[0, 2] == pytest.approx(0.0, abs=0.01)
+
+
+def test_control_latency_delays_the_targets():
+    sim = Simulation.from_file(FLAT, {"run.latency": 0.03, "run.duration": 2.0})
+    assert sim._schedule[0] == (10, True, False) and (0, False, True) not in sim._schedule
+    assert any(apply for _, _, apply in sim._schedule)
+    assert sim.run().ok
+
+
+def test_tipover_stops_the_run_and_keeps_what_was_logged():
+    over = {"terrain.kind": "slope", "terrain.roll_deg": 50.0, "terrain.size": [8.0, 8.0], "controller.posture": False,
+            "run.duration": 10.0}
+    sim = Simulation.from_file(FLAT, over)
+    result = sim.run()
+    assert isinstance(result.error, SimulationError) and "tipover" in str(result.error)
+    assert result.metrics["sim_time_s"] < 10.0 and sim.truth.n > 1
+    # it ended before the settle time: no error figure, and a bound on it counts as broken
+    from hylos_sim.metrics import check_bounds, compute_series
+    m, series = compute_series(sim)
+    assert np.isnan(m["roll_error_max_deg"])
+    (fail,) = check_bounds(m, series, {"roll_error_max_deg": 3.0}, {})
+    assert "no samples" in str(fail)
+
+
+def test_the_controller_never_sees_mujoco():
+    import ast
+    from pathlib import Path
+
+    pkg = Path(__file__).resolve().parent.parent / "hylos_sim"
+    for name in ("controller.py", "kinematics.py", "inverse_velocity.py", "posture.py", "trajectory.py"):
+        tree = ast.parse((pkg / name).read_text())
+        imported = {a.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
+        imported |= {(node.module or "").split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.level == 0}
+        assert "mujoco" not in imported, name
+        text = (pkg / name).read_text()
+        assert "MjData" not in text and ".data." not in text, name

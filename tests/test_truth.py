@@ -1,0 +1,65 @@
+"""Ground truth from the contact sensors agrees with MuJoCo's own contact and velocity queries."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from hylos_sim import Simulation
+from hylos_sim.kinematics import LEGS
+from hylos_sim.scenario import SCENARIO_DIR
+
+SLOPE = {"terrain.kind": "slope", "terrain.pitch_deg": -12.0, "terrain.roll_deg": 7.0, "terrain.size": [8.0, 4.0]}
+
+
+@pytest.fixture(scope="module")
+def moving_sim():
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", SLOPE)
+    for _ in range(40):
+        sim.step_control()
+    mujoco.mj_forward(sim.model, sim.data)
+    sim._sampler.sample(sim.data)
+    return sim
+
+
+def test_contact_forces_match_mj_contact_force(moving_sim):
+    sim = moving_sim
+    m, d = sim.model, sim.data
+    f6 = np.zeros(6)
+    force = sim.truth.contact_force()[-1]
+    normal = sim.truth.normal_force()[-1]
+    for i, leg in enumerate(LEGS):
+        g = m.geom(f"{leg}_wheel_collision").id
+        total, fn = np.zeros(3), 0.0
+        for k in range(d.ncon):
+            c = d.contact[k]
+            if g in (c.geom1, c.geom2):
+                mujoco.mj_contactForce(m, d, k, f6)
+                on_geom2 = c.frame.reshape(3, 3).T @ f6[:3]
+                total += on_geom2 if c.geom2 == g else -on_geom2
+                fn += f6[0]
+        np.testing.assert_allclose(force[i], total, atol=1e-9)
+        assert normal[i] == pytest.approx(fn, rel=1e-3)  # net point of several contacts: radial, not face, normal
+        assert fn > 5.0
+
+
+def test_slip_matches_mj_object_velocity(moving_sim):
+    sim = moving_sim
+    m, d = sim.model, sim.data
+    vel = np.zeros(6)
+    slip = sim.truth.slip()[-1]
+    pos = sim.truth.contact_pos()[-1]
+    for i, leg in enumerate(LEGS):
+        b = m.body(f"{leg}_wheel").id
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
+        v = vel[3:] + np.cross(vel[:3], pos[i] - d.xpos[b])
+        assert slip[i] == pytest.approx(np.linalg.norm(v), rel=1e-9, abs=1e-12)
+
+
+def test_force_sensors_read_the_same_force_in_the_platform_frame(moving_sim):
+    sim = moving_sim
+    over_noise = sim.scenario.sensors.force
+    from hylos_sim.sensors import ForceSensors
+
+    sensor = ForceSensors(sim.model, type(over_noise)(enabled=True, noise=0.0), np.random.default_rng(0))
+    R = sim.data.xmat[sim.idx.platform].reshape(3, 3)
+    np.testing.assert_allclose(R @ sensor.read(sim.model, sim.data, sim.idx).T, sim.truth.contact_force()[-1].T, atol=1e-9)
