@@ -15,6 +15,7 @@ from .model import Indices
 
 N_LEGS = 4
 CONTACT_FOUND_EPS = 0.5  # the sensor's 'found' count: at least one contact
+MIN_FORCE = 1e-6  # N: below this a found contact carries no load
 
 
 class TruthLog:
@@ -53,7 +54,10 @@ class TruthLog:
     # --- derived, vectorised over all samples ---------------------------------------------
 
     def in_contact(self) -> np.ndarray:
-        return self.contact[: self.n, :, 0] > CONTACT_FOUND_EPS
+        """Wheel touching and pressing on the ground. A contact found within the margin but carrying
+        no force has no net contact point (the sensor's force-weighted point reads zero)."""
+        found = self.contact[: self.n, :, 0] > CONTACT_FOUND_EPS
+        return found & (np.abs(self.contact[: self.n, :, 1:4]).sum(axis=-1) > MIN_FORCE)
 
     def contact_force(self) -> np.ndarray:
         """Ground force on each wheel, world frame, (n, 4, 3)."""

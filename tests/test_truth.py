@@ -63,3 +63,18 @@ def test_force_sensors_read_the_same_force_in_the_platform_frame(moving_sim):
     sensor = ForceSensors(sim.model, type(over_noise)(enabled=True, noise=0.0), np.random.default_rng(0))
     R = sim.data.xmat[sim.idx.platform].reshape(3, 3)
     np.testing.assert_allclose(R @ sensor.read(sim.model, sim.data, sim.idx).T, sim.truth.contact_force()[-1].T, atol=1e-9)
+
+
+def test_a_contact_without_force_is_not_a_contact():
+    """A contact inside the margin with zero force has no contact point: no slip, no load."""
+    from hylos_sim.truth import TruthLog
+
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 0.2})
+    log = TruthLog(sim.model, sim.idx, 2)
+    log.n = 2
+    log.contact[0, 0] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # found, no force, point undefined
+    log.contact[1, 0] = [1.0, 0.0, 0.0, -20.0, 0.3, 0.2, 0.0]
+    log.wheel_pos[:, 0] = [0.3, 0.2, 0.05]
+    assert list(log.in_contact()[:, 0]) == [False, True]
+    assert np.isnan(log.slip()[0, 0]) and np.isfinite(log.slip()[1, 0])
+    np.testing.assert_allclose(log.normal_force()[:, 0], [0.0, 20.0])

@@ -1,0 +1,64 @@
+"""The headless regression suite: every scenario in scenarios/ runs and keeps its [bounds].
+
+A scenario with ``[bounds.posture_off]`` runs a second time with ``controller.posture = false``
+and must break what posture control buys (e.g. the platform follows the ground): a change that
+disables the posture loop fails here. A failure names the bound, the value and when it broke.
+"""
+
+import numpy as np
+import pytest
+
+from hylos_sim import Simulation
+from hylos_sim.metrics import check_bounds, compute_series
+from hylos_sim.scenario import SCENARIO_DIR, load_scenario
+
+SCENARIOS = sorted(SCENARIO_DIR.glob("*.toml"))
+
+
+def _run(path, overrides=None):
+    sim = Simulation.from_file(path, overrides)
+    result = sim.run()
+    assert result.ok, f"{path.stem}: {result.error}"
+    return sim, *compute_series(sim)
+
+
+def _assert_bounds(label, metrics, series, bmax, bmin):
+    failures = check_bounds(metrics, series, bmax, bmin)
+    assert not failures, f"{label}: " + "; ".join(map(str, failures))
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_scenario_keeps_its_bounds(path):
+    sc = load_scenario(path)
+    assert sc.bounds.max or sc.bounds.min, f"{path.stem} has no [bounds] to enforce"
+    sim, metrics, series = _run(path)
+    _assert_bounds(path.stem, metrics, series, sc.bounds.max, sc.bounds.min)
+    assert all(np.isfinite(v) for v in metrics.values()), metrics
+
+
+@pytest.mark.parametrize("path", [p for p in SCENARIOS if load_scenario(p).bounds.posture_off], ids=lambda p: p.stem)
+def test_without_posture_control_the_platform_follows_the_ground(path):
+    b = load_scenario(path).bounds.posture_off
+    _, metrics, series = _run(path, {"controller.posture": False})
+    _assert_bounds(f"{path.stem} (posture off)", metrics, series, b.max, b.min)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_scenario_is_deterministic_and_warning_free(path):
+    over = {"run.duration": 4.0}
+    a, b = Simulation.from_file(path, over), Simulation.from_file(path, over)
+    assert a.run().ok and b.run().ok
+    np.testing.assert_array_equal(a.truth.view("qpos"), b.truth.view("qpos"))
+    assert all(w.number == 0 for w in a.data.warning)
+
+
+def test_a_broken_bound_names_the_bound_the_value_and_the_time():
+    path = SCENARIO_DIR / "paper_slopes.toml"
+    _, metrics, series = _run(path, {"controller.posture": False, "run.duration": 30.0})
+    (fail,) = check_bounds(metrics, series, {"pitch_error_max_deg": 3.0}, {})
+    text = str(fail)
+    assert text.startswith("pitch_error_max_deg = ") and "above the max 3 at t = " in text
+    assert 3.0 < fail.time < 30.0 and fail.value > 3.0
+    # the time is when the series first crossed, not when it peaked
+    s = series["pitch_error_max_deg"]
+    assert s.value[s.time < fail.time].max() <= 3.0
