@@ -123,7 +123,12 @@ def support_order(points_xy: np.ndarray) -> np.ndarray:
 
 
 def force_angle_margin(points: np.ndarray, com: np.ndarray, force: np.ndarray) -> float:
-    """Smallest force-angle stability margin (Papadopoulos and Rey 1996), in N m.
+    """Smallest force-angle stability margin (Papadopoulos and Rey 1996), in N m; see force_angle_margins."""
+    return float(np.min(force_angle_margins(points, com, force)))
+
+
+def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """Force-angle stability margin about each tipover axis (Papadopoulos and Rey 1996), in N m.
 
     ``points`` (k, 3) contacts and ``com`` (3,) in a world-aligned frame (z up), ``force`` (3,) the
     net force on the COM (gravity plus inertia). For each tipover axis a_i (an edge of the support
@@ -133,7 +138,7 @@ def force_angle_margin(points: np.ndarray, com: np.ndarray, force: np.ndarray) -
     Negative: the robot tips over about that axis.
     """
     p = points[support_order(points[:, :2])]
-    best = np.inf
+    out = np.zeros(len(p))
     for i in range(len(p)):
         a = p[(i + 1) % len(p)] - p[i]
         a /= np.linalg.norm(a)
@@ -142,12 +147,12 @@ def force_angle_margin(points: np.ndarray, com: np.ndarray, force: np.ndarray) -
         f = force - (force @ a) * a
         ln, fn = np.linalg.norm(l), np.linalg.norm(f)
         if ln < 1e-9 or fn < 1e-9:
-            return 0.0
+            continue  # COM on the axis, or force along it: no margin about this axis
         theta = np.arccos(np.clip((f @ l) / (fn * ln), -1.0, 1.0))
         if cross(l, f) @ a < 0:
             theta = -theta
-        best = min(best, theta * ln * fn)
-    return float(best)
+        out[i] = theta * ln * fn
+    return out
 
 
 def desired_posture(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture,
@@ -163,17 +168,20 @@ def desired_posture(params: RobotParams, legs: LegState, points: np.ndarray, pos
 
 
 def stability_shift(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture, current: float) -> float:
-    """The common wheelbase shift within reach that maximises the smallest force-angle margin."""
+    """The common wheelbase shift within reach that maximises the smallest force-angle margin.
+
+    Margins are compared sorted, smallest first: where the side edges limit the smallest margin
+    whatever the shift, the next smallest (front or rear) decides.
+    """
     tilt = tilt_matrix(posture.phi, posture.psi)
     com = centre_of_mass(params, legs)
     frac = _moving_fraction(params)
     gravity = np.array([0.0, 0.0, -9.81 * params.total_mass])
-    best, best_shift = -np.inf, current
+    best, best_shift = None, current
     for s in np.linspace(-SHIFT_RANGE, SHIFT_RANGE, STABILITY_CANDIDATES):
         dx = np.array([s - current, 0.0, 0.0])
-        p = (points + dx) @ tilt.T
-        c = (com + frac * dx) @ tilt.T
-        margin = force_angle_margin(p, c, gravity)
-        if margin > best + 1e-9:
-            best, best_shift = margin, s
+        margins = np.sort(force_angle_margins((points + dx) @ tilt.T, (com + frac * dx) @ tilt.T, gravity))
+        key = tuple(np.round(margins, 9))
+        if best is None or key > best:
+            best, best_shift = key, s
     return best_shift

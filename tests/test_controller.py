@@ -1,0 +1,106 @@
+"""The controller as robot software: fed synthetic measurements, no simulator involved."""
+
+import numpy as np
+import pytest
+
+from hylos_sim.config import load_config
+from hylos_sim.controller import PaperController
+from hylos_sim.kinematics import leg_kinematics
+from hylos_sim.paths import LinePath, WaypointsPath, build_path
+from hylos_sim.scenario import ControllerConfig
+from hylos_sim.sensors import Measurement
+from hylos_sim.trajectory import tracking_error, wrap_angle
+
+
+def controller(params, path=None, **cfg):
+    path = path or build_path(LinePath(length=2.0, start_delay=0.0), (0.0, 0.0, 0.0))
+    return PaperController(params, load_config(ControllerConfig, cfg, "test"), path, 0.1)
+
+
+def measure(params, t=0.0, phi=0.0, psi=0.0, x=0.0, y=0.0, theta=0.0, alpha=None, beta=None, gamma=None):
+    a = params.home[:, 0] if alpha is None else alpha
+    b = params.home[:, 1] if beta is None else beta
+    return Measurement(t, phi, psi, np.asarray(a, float), np.asarray(b, float),
+                       np.zeros(4) if gamma is None else np.asarray(gamma, float), x, y, theta)
+
+
+def test_at_the_desired_posture_on_the_path_only_the_wheels_turn(params):
+    c = controller(params, kt=[1.0, 1.0, 1.0])
+    out = c.step(measure(params, t=1.0, x=0.15 - 0.1))  # 0.1 m behind the reference
+    t = out.targets
+    np.testing.assert_allclose(t[:, :2], 0.0, atol=1e-9)  # legs still
+    np.testing.assert_allclose(t[:, 3], 0.1 / params.rw, rtol=1e-6)  # wheels: Kx * error / rw
+    np.testing.assert_allclose(out.gamma_target, 0.0, atol=1e-9)
+
+
+def _contact_height_rates(params, targets):
+    """dz/dt of each wheel centre in R from the commanded alpha_dot, beta_dot."""
+    legs = leg_kinematics(params, params.home[:, 0], params.home[:, 1])
+    da = np.cross(legs.axis, legs.centre - legs.hip)[:, 2]
+    db = np.cross(legs.axis, legs.centre - legs.knee)[:, 2]
+    return da * targets[:, 0] + db * targets[:, 1]
+
+
+def test_a_nose_down_platform_is_levelled_by_the_legs(params):
+    out = controller(params).step(measure(params, psi=np.radians(5.0)))
+    assert out.posture.psi == pytest.approx(np.radians(5.0))
+    dz = _contact_height_rates(params, out.targets)
+    # levelling a nose-down platform: front wheels go down relative to it, rear wheels up
+    assert dz[0] < 0 and dz[1] < 0 and dz[2] > 0 and dz[3] > 0
+    assert dz[0] == pytest.approx(dz[1]) and dz[2] == pytest.approx(dz[3])
+
+
+def test_saturation_scales_every_leg_together_keeping_directions(params):
+    import dataclasses
+
+    cfg = dict(kp=[50.0, 50.0, 50.0, 0.0, 0.0, 0.0, 0.0])
+    m = measure(params, phi=np.radians(8.0), psi=np.radians(-6.0))
+    out = controller(params, **cfg).step(m)
+    unlimited = dataclasses.replace(params, speed_limit=params.speed_limit * 1e6)
+    raw = controller(unlimited, **cfg).step(m)
+    assert out.scale < 1.0 and raw.scale == 1.0
+    cols = [0, 1, 3]  # alpha_dot, beta_dot, omega
+    lim = params.speed_limit[:, cols]
+    assert np.all(np.abs(out.targets[:, cols]) <= lim + 1e-12)
+    assert np.max(np.abs(out.targets[:, cols]) / lim) == pytest.approx(1.0)  # the busiest joint at its limit
+    np.testing.assert_allclose(out.targets[:, cols], out.scale * raw.targets[:, cols], rtol=1e-12, atol=1e-15)
+
+
+def test_posture_off_holds_the_nominal_angles(params):
+    c = controller(params, posture=False, hold_gain=5.0)
+    a = params.home[:, 0] + np.array([0.1, -0.1, 0.0, 0.05])
+    out = c.step(measure(params, psi=np.radians(10.0), alpha=a))
+    np.testing.assert_allclose(out.targets[:, 0], 5.0 * (params.home[:, 0] - a), atol=1e-12)
+    np.testing.assert_allclose(out.targets[:, 1], 0.0, atol=1e-12)
+
+
+def test_steering_is_held_when_the_contacts_barely_move(params):
+    c = controller(params, min_contact_speed=0.02)
+    gamma = np.array([0.3, -0.2, 0.1, 0.0])
+    out = c.step(measure(params, t=0.0, gamma=gamma))  # on the reference, at rest: V = 0
+    np.testing.assert_allclose(out.gamma_target, gamma)
+    np.testing.assert_allclose(out.targets[:, 2], 0.0, atol=1e-12)
+
+
+def test_sideways_motion_steers_every_wheel_to_90_degrees(params):
+    path = build_path(WaypointsPath(points=[[0.0, 1.0, 0.0]], start_delay=0.0), (0.0, 0.0, 0.0))
+    c = controller(params, path=path, kt=[1.0, 1.0, 1.0])
+    out = c.step(measure(params, t=2.0))
+    np.testing.assert_allclose(np.abs(out.gamma_target), np.pi / 2, atol=1e-6)
+
+
+def test_turning_on_the_spot_steers_the_wheels_tangentially(params):
+    path = build_path(WaypointsPath(points=[[0.0, 0.0, 90.0]], start_delay=0.0), (0.0, 0.0, 0.0))
+    c = controller(params, path=path)
+    out = c.step(measure(params, t=2.0))
+    legs = leg_kinematics(params, params.home[:, 0], params.home[:, 1])
+    tangent = np.arctan2(legs.centre[:, 0], -legs.centre[:, 1])  # direction of z x r
+    err = wrap_angle(out.gamma_target - tangent)
+    assert np.all(np.minimum(np.abs(err), np.pi - np.abs(err)) < 1e-6)
+
+
+def test_tracking_error_is_eq22():
+    u = np.array([1.0, 2.0, np.pi / 2])
+    err = tracking_error(u, np.array([1.0, 3.0, np.pi / 2 + 0.1]))
+    np.testing.assert_allclose(err, [1.0, 0.0, 0.1], atol=1e-12)  # 1 m ahead in the vehicle frame
+    assert tracking_error(np.array([0, 0, 3.1]), np.array([0, 0, -3.1]))[2] == pytest.approx(2 * np.pi - 6.2)

@@ -1,0 +1,97 @@
+"""Measured and desired posture, contact normals, the twist mode and the force-angle margin."""
+
+import numpy as np
+import pytest
+
+from hylos_sim.kinematics import average_plane_normal, centre_of_mass, leg_kinematics
+from hylos_sim.posture import (
+    TWIST_MODE, com_shift, desired_posture, estimate_normals, force_angle_margin, measure_posture,
+    plane_residual, tilt_matrix, twist_load,
+)
+
+
+def home(params):
+    return leg_kinematics(params, params.home[:, 0], params.home[:, 1])
+
+
+def test_home_posture_measures_the_keyframe_height(params):
+    legs = home(params)
+    n = estimate_normals(params, legs, 0.0, 0.0, "average_plane")
+    p, points = measure_posture(params, legs, n, 0.0, 0.0)
+    assert p.zg == pytest.approx(0.30176, abs=1e-5)
+    np.testing.assert_allclose(p.x, legs.centre[:, 0])
+
+
+def test_level_symmetric_robot_wants_its_nominal_wheelbases(params):
+    legs = home(params)
+    n = estimate_normals(params, legs, 0.0, 0.0, "average_plane")
+    p, points = measure_posture(params, legs, n, 0.0, 0.0)
+    d = desired_posture(params, legs, points, p, 0.3, legs.centre[:, 0], "paper")
+    np.testing.assert_allclose(d.x, legs.centre[:, 0], atol=1e-9)
+    assert (d.phi, d.psi, d.zg) == (0.0, 0.0, 0.3)
+
+
+@pytest.mark.parametrize("psi_deg", [-10.0, 10.0])
+def test_paper_rule_moves_the_contacts_under_the_projected_com(params, psi_deg):
+    """Pitched nose down (psi > 0) the COM projects ahead of the contacts: the wheels move forward."""
+    legs = home(params)
+    psi = np.radians(psi_deg)
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    _, points = measure_posture(params, legs, n, 0.0, psi)
+    shift = com_shift(params, legs, points, 0.0, psi)
+    assert np.sign(shift) == np.sign(psi_deg) and abs(shift) > 0.01
+    # the shifted contacts (and the part of the legs that moves with them) bring the gap to ~zero
+    tilt = tilt_matrix(0.0, psi)
+    com = centre_of_mass(params, legs)
+    from hylos_sim.posture import _moving_fraction
+
+    com_h = (tilt @ (com + _moving_fraction(params) * np.array([shift, 0, 0])))[0]
+    cen_h = (tilt @ (points.mean(axis=0) + np.array([shift, 0, 0])))[0]
+    assert com_h == pytest.approx(cen_h, abs=1e-9)
+
+
+def test_plane_residual_is_the_twist_mode():
+    pts = np.array([[0.3, 0.2, 0.01], [0.3, -0.2, -0.01], [-0.3, 0.2, -0.01], [-0.3, -0.2, 0.01]])
+    n = np.tile(average_plane_normal(pts), (4, 1))
+    r = plane_residual(pts, n)
+    np.testing.assert_allclose(r / np.linalg.norm(r), TWIST_MODE, atol=1e-9)
+    flat = pts.copy()
+    flat[:, 2] = 0.1 * flat[:, 0] + 0.05 * flat[:, 1]  # any plane: no twist
+    np.testing.assert_allclose(plane_residual(flat, np.tile(average_plane_normal(flat), (4, 1))), 0.0, atol=1e-12)
+
+
+def test_twist_load_sign():
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    f = np.array([[0, 0, 40.0], [0, 0, 20.0], [0, 0, 20.0], [0, 0, 40.0]])
+    assert twist_load(f, n) == pytest.approx((80 - 40) / 120)
+    assert twist_load(f[[1, 0, 3, 2]], n) == pytest.approx(-(80 - 40) / 120)
+    assert twist_load(np.zeros((4, 3)), n) == 0.0
+
+
+def test_per_wheel_normals_from_the_measured_forces(params):
+    legs = home(params)
+    sigma = np.tile([0.0, 1.0, 0.0], (4, 1))
+    tilt = np.array([0.0, -np.sin(0.2), np.cos(0.2)])  # a 0.2 rad side slope normal
+    forces = 30.0 * np.tile(tilt, (4, 1)) + np.array([5.0, 0.0, 0.0])  # plus traction along t
+    n = estimate_normals(params, legs, 0.0, 0.0, "per_wheel", forces, sigma)
+    np.testing.assert_allclose(n, np.tile(tilt, (4, 1)), atol=1e-12)
+    n_air = estimate_normals(params, legs, 0.0, 0.0, "per_wheel", np.zeros((4, 3)), sigma)
+    np.testing.assert_allclose(n_air, estimate_normals(params, legs, 0.0, 0.0, "average_plane"))
+
+
+def test_force_angle_margin():
+    pts = np.array([[1, 1, 0], [-1, 1, 0], [-1, -1, 0], [1, -1, 0.0]])
+    g = np.array([0.0, 0.0, -1.0])
+    assert force_angle_margin(pts, np.array([0, 0, 1.0]), g) == pytest.approx(np.pi / 4 * np.sqrt(2))
+    assert force_angle_margin(pts, np.array([0.9, 0, 1.0]), g) > 0
+    assert force_angle_margin(pts, np.array([1.1, 0, 1.0]), g) < 0  # COM past the edge: tips over
+    assert force_angle_margin(pts[::-1], np.array([0, 0, 1.0]), g) == pytest.approx(np.pi / 4 * np.sqrt(2))
+
+
+def test_stability_rule_picks_the_shift_with_the_largest_margin(params):
+    legs = home(params)
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    psi = np.radians(12.0)
+    p, points = measure_posture(params, legs, n, 0.0, psi)
+    d = desired_posture(params, legs, points, p, 0.3, legs.centre[:, 0], "stability")
+    assert np.mean(d.x - legs.centre[:, 0]) > 0  # like the paper's rule: forward, under the COM
