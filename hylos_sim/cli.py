@@ -59,35 +59,37 @@ def cmd_run(args) -> int:
     from .simulation import Simulation
 
     overrides = _overrides(args.set)
-    sim = Simulation.from_file(args.scenario, overrides)
+    if args.from_rrd:
+        sim = Simulation(_scenario_from_recording(Path(args.from_rrd), overrides))
+    elif args.scenario:
+        sim = Simulation.from_file(args.scenario, overrides)
+    else:
+        raise ConfigError("hylos-sim run", "SCENARIO", "give a scenario file or --from-rrd RUN.rrd")
     sc = sim.scenario
     rrd = None if args.no_rrd else Path(args.rrd or f"{sc.name}.rrd")
+    if rrd is not None and args.from_rrd and rrd.resolve() == Path(args.from_rrd).resolve():
+        rrd = rrd.with_name(f"{rrd.stem}-rerun.rrd")  # never write over the recording being replayed
     if args.json:
         json_path = Path(args.json)
         if json_path.is_dir():
             raise ConfigError("--json", str(json_path), "is a directory")
-    recorder = Recorder(sc, rrd, spawn=args.spawn, connect=args.connect) if (rrd or args.spawn or args.connect) else None
+    recorder = Recorder(sim, rrd, spawn=args.spawn, connect=args.connect) if (rrd or args.spawn or args.connect) else None
     print(f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.name or sc.terrain.kind}', "
           f"posture control {'on' if sc.controller.posture else 'off'}", file=sys.stderr)
     state = {"start": time.perf_counter(), "last": time.perf_counter()}
-    error, code = None, 0
-    ticks_per_flush = max(1, int(sc.run.control_rate))
+    error, code, status = None, 0, "complete"
     try:
         while sim.step_control():
-            if recorder is not None and sim.tick % ticks_per_flush == 0:
-                recorder.update(sim)
+            if recorder is not None:
+                recorder.update()
             if not args.quiet:
                 _progress(sim, state)
     except SimulationError as exc:
-        error, code = exc, exc.exit_code
+        error, code, status = exc, exc.exit_code, f"stopped: {exc}"
     except KeyboardInterrupt:
-        error, code = "interrupted", 130
+        error, code, status = f"interrupted at t = {sim.time:.2f} s", 130, f"interrupted at t = {sim.time:.3f} s"
     wall = time.perf_counter() - state["start"]
-    if recorder is not None:
-        recorder.update(sim)
-        written = recorder.close()
-    else:
-        written = None
+    written = recorder.close(status) if recorder is not None else None
     metrics, series = compute_series(sim)
     b = sc.bounds
     failures = check_bounds(metrics, series, b.max, b.min)
@@ -106,6 +108,54 @@ def cmd_run(args) -> int:
         print(f"hylos-sim: {error}", file=sys.stderr)
         return code
     return 1 if (args.check and failures) else 0
+
+
+def _scenario_from_recording(path: Path, overrides: dict):
+    from .config import apply_overrides
+    from .readback import RecordingReader
+    from .scenario import scenario_from_dict
+
+    with RecordingReader(path) as rec:
+        data = rec.scenario
+    if overrides:
+        data = apply_overrides(data, overrides, f"{path} (--set)")
+    return scenario_from_dict(data, str(path))
+
+
+def _print_summary(info: dict) -> None:
+    print(f"{info['file']}: scenario {info['scenario']} ({info['status']}, {info['sim_time_s']:.1f} of {info['duration_s']:g} s)")
+    if info["description"]:
+        print(f"  {info['description']}")
+    print("  versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()))
+    print("  metrics recomputed from the recorded traces:")
+    print(format_metrics(info["metrics"]))
+
+
+def cmd_inspect(args) -> int:
+    from .readback import RecordingReader, plot, summary
+
+    with RecordingReader(args.recording) as rec:
+        info = summary(rec)
+        if args.plot:
+            plot(rec, Path(args.plot))
+    out = {"run": info}
+    _print_summary(info)
+    if args.compare:
+        with RecordingReader(args.compare) as other_rec:
+            other = summary(other_rec)
+        out["compare"] = other
+        out["difference"] = {k: other["metrics"][k] - info["metrics"][k] for k in info["metrics"]}
+        width = max(len(k) for k in info["metrics"])
+        print(f"\n  {'metric':<{width}}  {'this':>11}  {'other':>11}  {'other - this':>13}")
+        for k, v in info["metrics"].items():
+            o = other["metrics"][k]
+            print(f"  {k:<{width}}  {v:>11.4f}  {o:>11.4f}  {o - v:>+13.4f}")
+        print(f"  (this: {info['file']}, other: {other['file']})")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    if args.json:
+        _write_json(Path(args.json), json.loads(json.dumps(out, default=float).replace("NaN", "null")))
+    return 0
 
 
 def _describe(path: Path) -> str:
@@ -134,7 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hylos-sim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario, print its metrics, write a recording")
-    run.add_argument("scenario", help="scenario TOML file")
+    run.add_argument("scenario", nargs="?", help="scenario TOML file")
+    run.add_argument("--from-rrd", metavar="RUN.rrd", help="run again the scenario a recording carries (same metrics)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key (TOML value syntax); repeatable")
     out = run.add_mutually_exclusive_group()
     out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd)")
@@ -145,6 +196,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.set_defaults(func=cmd_run)
+    ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
+    ins.add_argument("recording", help=".rrd file written by hylos-sim run")
+    ins.add_argument("--compare", metavar="OTHER.rrd", help="put a second run beside it, with the differences")
+    ins.add_argument("--json", metavar="PATH", help="write the summary as JSON")
+    ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
+    ins.set_defaults(func=cmd_inspect)
     ls = sub.add_parser("list", help="list scenarios and terrains")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(func=cmd_list)

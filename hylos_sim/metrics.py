@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .kinematics import ground_angles
-from .posture import force_angle_margin
+from .posture import force_angle_margins
 from .trajectory import wrap_angle
 
 if TYPE_CHECKING:
@@ -72,15 +72,36 @@ def ground_slope(terrain, wheel_pos: np.ndarray, yaw: np.ndarray) -> tuple[np.nd
     return ground_angles(normal, yaw)
 
 
-def traces(sim: "Simulation") -> dict[str, np.ndarray]:
-    """Ground-truth traces at the sample rate (radians, metres, seconds)."""
+def time_ns(t) -> np.ndarray:
+    """Times as whole nanoseconds: the one rounding that metrics and recordings share."""
+    return np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+
+
+def after_settle(t, settle_time: float) -> np.ndarray:
+    """Samples from the settle time on, decided on whole nanoseconds (as recordings store time)."""
+    return time_ns(t) >= time_ns(settle_time)
+
+
+def true_height(terrain, xmat: np.ndarray, pos: np.ndarray, wheel_pos: np.ndarray) -> np.ndarray:
+    """zg of eq. 2 from ground truth: minus the mean height in R of the ground below the wheels."""
+    ground = wheel_pos.copy()
+    ground[..., 2] = terrain.height(wheel_pos[..., 0], wheel_pos[..., 1])
+    z_in_r = np.einsum("ni,nli->nl", xmat[:, :, 2], ground - pos[:, None, :])
+    return -z_in_r.mean(axis=1)
+
+
+def traces(sim: "Simulation", start: int = 0, stop: int | None = None) -> dict[str, np.ndarray]:
+    """Ground-truth traces at the sample rate, rows ``start:stop`` (radians, metres, seconds)."""
     log = sim.truth
-    t = log.view("time")
-    theta, psi, phi = platform_angles(log.view("xmat"))
-    gpsi, gphi = ground_slope(sim.terrain, log.view("wheel_pos"), theta)
-    pos = log.view("qpos")[:, sim.idx.root_qpos: sim.idx.root_qpos + 3]
+    rows = slice(start, log.n if stop is None else stop)
+    t = log.time[rows]
+    xmat = log.xmat[rows]
+    theta, psi, phi = platform_angles(xmat)
+    wheels = log.wheel_pos[rows]
+    gpsi, gphi = ground_slope(sim.terrain, wheels, theta)
+    pos = log.qpos[rows, sim.idx.root_qpos: sim.idx.root_qpos + 3]
     return {"time": t, "pitch": psi, "roll": phi, "yaw": theta, "ground_pitch": gpsi, "ground_roll": gphi,
-            "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2]}
+            "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2], "height": true_height(sim.terrain, xmat, pos, wheels)}
 
 
 def _max(a) -> float:
@@ -97,7 +118,7 @@ def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Serie
     log = sim.truth
     t = tr["time"]
     settle = sim.scenario.bounds.settle_time
-    after = t >= settle
+    after = after_settle(t, settle)
     ta = t[after]
     m: dict[str, float] = {}
     s: dict[str, Series] = {}
@@ -145,17 +166,19 @@ def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Serie
 
 
 def stability_margins(sim: "Simulation", after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """True force-angle margin under gravity, evaluated at the control rate."""
+    """True force-angle margin under gravity, at the control rate, from the ground below the wheels."""
     log = sim.truth
     every = max(1, int(round(sim.scenario.run.sample_rate / sim.scenario.run.control_rate)))
     rows = np.flatnonzero(after)[::every]
-    wp = log.view("wheel_pos")
-    ground = wp.copy()
-    ground[..., 2] = sim.terrain.height(wp[..., 0], wp[..., 1])
+    return log.time[rows], margins_at(sim, rows)
+
+
+def margins_at(sim: "Simulation", rows: np.ndarray) -> np.ndarray:
+    log = sim.truth
+    ground = log.wheel_pos[rows].copy()
+    ground[..., 2] = sim.terrain.height(ground[..., 0], ground[..., 1])
     force = np.array([0.0, 0.0, -GRAVITY * sim.params.total_mass])
-    com = log.view("com")
-    out = np.array([force_angle_margin(ground[k], com[k], force) for k in rows])
-    return log.view("time")[rows], out
+    return force_angle_margins(ground, log.com[rows], force).min(axis=-1)
 
 
 def compute_metrics(sim: "Simulation") -> dict[str, float]:

@@ -116,12 +116,6 @@ def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: floa
     return gap / (1.0 - _moving_fraction(params))
 
 
-def support_order(points_xy: np.ndarray) -> np.ndarray:
-    """Indices of the contact points in counter-clockwise order around their centre."""
-    c = points_xy.mean(axis=0)
-    return np.argsort(np.arctan2(points_xy[:, 1] - c[1], points_xy[:, 0] - c[0]))
-
-
 def force_angle_margin(points: np.ndarray, com: np.ndarray, force: np.ndarray) -> float:
     """Smallest force-angle stability margin (Papadopoulos and Rey 1996), in N m; see force_angle_margins."""
     return float(np.min(force_angle_margins(points, com, force)))
@@ -130,29 +124,30 @@ def force_angle_margin(points: np.ndarray, com: np.ndarray, force: np.ndarray) -
 def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) -> np.ndarray:
     """Force-angle stability margin about each tipover axis (Papadopoulos and Rey 1996), in N m.
 
-    ``points`` (k, 3) contacts and ``com`` (3,) in a world-aligned frame (z up), ``force`` (3,) the
-    net force on the COM (gravity plus inertia). For each tipover axis a_i (an edge of the support
-    polygon, counter-clockwise seen from above), l_i is the perpendicular from the COM to the axis
-    and f_i the part of the force normal to the axis; theta_i is the angle from l_i to f_i about
-    a_i, positive while f_i points inside the polygon, and beta_i = theta_i |l_i| |f_i|.
-    Negative: the robot tips over about that axis.
+    ``points`` (..., k, 3) contacts and ``com`` (..., 3) in a world-aligned frame (z up), ``force``
+    (3,) the net force on the COM (gravity plus inertia); leading axes are samples. For each
+    tipover axis a_i (an edge of the support polygon, counter-clockwise seen from above), l_i is
+    the perpendicular from the COM to the axis and f_i the part of the force normal to the axis;
+    theta_i is the angle from l_i to f_i about a_i, positive while f_i points inside the polygon,
+    and beta_i = theta_i |l_i| |f_i|. Negative: the robot tips over about that axis. Returns
+    (..., k), edge i running from the i-th to the next contact in counter-clockwise order.
     """
-    p = points[support_order(points[:, :2])]
-    out = np.zeros(len(p))
-    for i in range(len(p)):
-        a = p[(i + 1) % len(p)] - p[i]
-        a /= np.linalg.norm(a)
-        l = p[i] - com
-        l = l - (l @ a) * a
-        f = force - (force @ a) * a
-        ln, fn = np.linalg.norm(l), np.linalg.norm(f)
-        if ln < 1e-9 or fn < 1e-9:
-            continue  # COM on the axis, or force along it: no margin about this axis
-        theta = np.arccos(np.clip((f @ l) / (fn * ln), -1.0, 1.0))
-        if cross(l, f) @ a < 0:
-            theta = -theta
-        out[i] = theta * ln * fn
-    return out
+    pts = np.asarray(points, float)
+    com = np.asarray(com, float)
+    centre = pts[..., :2].mean(axis=-2, keepdims=True)
+    order = np.argsort(np.arctan2(pts[..., 1] - centre[..., 1], pts[..., 0] - centre[..., 0]), axis=-1)
+    p = np.take_along_axis(pts, order[..., None], axis=-2)
+    a = np.roll(p, -1, axis=-2) - p
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    l = p - com[..., None, :]
+    l = l - np.sum(l * a, axis=-1, keepdims=True) * a
+    f = force - np.sum(force * a, axis=-1, keepdims=True) * a
+    ln, fn = np.linalg.norm(l, axis=-1), np.linalg.norm(f, axis=-1)
+    ok = (ln > 1e-9) & (fn > 1e-9)
+    cos = np.sum(f * l, axis=-1) / np.where(ok, ln * fn, 1.0)
+    theta = np.arccos(np.clip(cos, -1.0, 1.0))
+    theta = np.where(np.sum(cross(l, f) * a, axis=-1) < 0, -theta, theta)
+    return np.where(ok, theta * ln * fn, 0.0)
 
 
 def desired_posture(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture,

@@ -1,13 +1,10 @@
-"""Rerun recording of a run: pitch and roll traces on a ``sim_time`` timeline.
+"""Rerun recording of a run: sinks, static metadata, the default blueprint, the end-of-run record.
 
-Entity paths (a public interface, listed in the README):
-``/posture/pitch/true``, ``/posture/pitch/measured``, ``/posture/roll/true``,
-``/posture/roll/measured`` (degrees). The scenario as run (TOML) and the software versions are
-logged as static data under ``/meta``.
-
-The recording is batched: :meth:`Recorder.update` sends the rows logged since the last call with
-``send_columns``. A file sink writes ``<path>.tmp`` and :meth:`Recorder.close` renames it over
-``path``, so an existing recording is never left half-written.
+The recording carries the scenario as run (TOML, overrides applied, self-contained) at
+``/meta/scenario``, the software versions at ``/meta/versions``, and, written last,
+``/meta/run_end`` (status and simulated time): a recording without it was cut short. A file sink
+writes ``<path>.tmp``, renamed over ``path`` by :meth:`Recorder.close`, so an existing recording
+is never left half-written. What is logged is in :mod:`hylos_sim.telemetry`.
 """
 
 from __future__ import annotations
@@ -20,8 +17,9 @@ import numpy as np
 import rerun as rr
 
 from . import __version__
+from .blueprint import default_blueprint
 from .config import dumps_toml
-from .metrics import platform_angles
+from .telemetry import Telemetry
 
 APP_ID = "hylos_sim"
 
@@ -32,10 +30,10 @@ def versions() -> dict[str, str]:
 
 
 class Recorder:
-    """Streams a simulation's traces to Rerun sinks: a file, a spawned viewer, a running viewer."""
+    """Streams a simulation to Rerun sinks: a file, a spawned viewer, a running viewer."""
 
-    def __init__(self, scenario, rrd_path: str | Path | None = None, spawn: bool = False,
-                 connect: str | None = None):
+    def __init__(self, sim, rrd_path: str | Path | None = None, spawn: bool = False, connect: str | None = None):
+        scenario = sim.scenario
         self.path = Path(rrd_path) if rrd_path else None
         self.tmp = self.path.with_name(self.path.name + ".tmp") if self.path else None
         self.rec = rr.RecordingStream(APP_ID, recording_id=f"{scenario.name}-seed{scenario.run.seed}", send_properties=False)
@@ -48,46 +46,28 @@ class Recorder:
             sinks.append(rr.GrpcSink())
         if connect:
             sinks.append(rr.GrpcSink(connect))
-        self.rec.set_sinks(*sinks)
-        self._truth_sent = 0
-        self._ticks_sent = 0
-        self.rec.log("/meta/scenario", rr.TextDocument(dumps_toml(scenario.to_dict()), media_type="text/plain"), static=True)
-        self.rec.log("/meta/versions", rr.TextDocument("\n".join(f"{k} = {v}" for k, v in versions().items())), static=True)
+        self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene))
+        self.flush_period = min(scenario.recording.flush_period, 1.0) if (spawn or connect) else scenario.recording.flush_period
+        self._last_flush = 0.0
+        self.rec.log("/meta/scenario", rr.TextDocument(dumps_toml(scenario.as_run()), media_type="text/plain"), static=True)
+        self.rec.log("/meta/versions", rr.TextDocument("\n".join(f'{k} = "{v}"' for k, v in versions().items())), static=True)
+        self.telemetry = Telemetry(sim, self.rec)
+        self.telemetry.log_static()
+        self.sim = sim
 
-    def _scalars(self, path: str, times: np.ndarray, values: np.ndarray) -> None:
-        if len(times):
-            self.rec.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=times)],
-                                  columns=rr.Scalars.columns(scalars=values))
+    def update(self, force: bool = False) -> None:
+        """Send what the simulation logged since the last batch, once per flush period (or now)."""
+        if force or self.sim.time - self._last_flush >= self.flush_period - 1e-9:
+            self.telemetry.update()
+            self._last_flush = self.sim.time
 
-    def update(self, sim) -> None:
-        """Send what the simulation logged since the last call."""
-        log, ticks = sim.truth, sim.ticks
-        a, b = self._truth_sent, log.n
-        if b > a:
-            _, psi, phi = platform_angles(log.xmat[a:b])
-            t = log.time[a:b]
-            self._scalars("/posture/pitch/true", t, np.degrees(psi))
-            self._scalars("/posture/roll/true", t, np.degrees(phi))
-            self._truth_sent = b
-        a, b = self._ticks_sent, len(ticks)
-        if b > a:
-            t = np.asarray(ticks.time[a:b])
-            m = np.degrees(np.asarray(ticks.measured[a:b]))
-            self._scalars("/posture/roll/measured", t, m[:, 0])
-            self._scalars("/posture/pitch/measured", t, m[:, 1])
-            self._ticks_sent = b
-
-    def close(self) -> Path | None:
-        """Flush, close the sinks and move the finished file into place."""
+    def close(self, status: str = "complete") -> Path | None:
+        """Send the rest, write the end-of-run record, flush, and move the file into place."""
+        self.telemetry.update()
+        self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.sim.time!r}\n'), static=True)
         self.rec.flush()
         self.rec.disconnect()
         if self.tmp is not None and self.tmp.exists():
             os.replace(self.tmp, self.path)
             return self.path
         return None
-
-    def abort(self) -> None:
-        """Drop a recording that never started (nothing written over an existing file)."""
-        self.rec.disconnect()
-        if self.tmp is not None and self.tmp.exists():
-            self.tmp.unlink()

@@ -131,6 +131,14 @@ class SensorsConfig:
 
 
 @dataclass
+class RecordingConfig:
+    truth_rate: float = field(100.0, unit="Hz", doc="ground-truth series in the recording (divides run.sample_rate)", gt=0.0, le=1000.0)
+    scene_rate: float = field(20.0, unit="Hz", doc="3D scene: body poses, contacts", gt=0.0, le=1000.0)
+    scene: bool = field(True, doc="log the 3D scene (terrain mesh, robot bodies, contacts)")
+    flush_period: float = field(10.0, unit="s", doc="simulated time between batches sent to the sinks (1 s when streaming to a viewer)", gt=0.0)
+
+
+@dataclass
 class BoundSet:
     max: dict[str, float] = field({}, doc="metric name -> largest allowed value")
     min: dict[str, float] = field({}, doc="metric name -> smallest allowed value")
@@ -155,6 +163,7 @@ class Scenario:
     controller: ControllerConfig = field(None)
     sensors: SensorsConfig = field(None)
     bounds: BoundsConfig = field(None)
+    recording: RecordingConfig = field(None)
     source: str = field("", doc="file the scenario came from (set by the loader)")
 
     @property
@@ -166,9 +175,18 @@ class Scenario:
         d.pop("source", None)
         return d
 
+    def as_run(self) -> dict:
+        """The scenario as run, self-contained: the named terrain inlined, files as absolute paths."""
+        d = self.to_dict()
+        d["terrain"].pop("name", None)
+        if d["terrain"].get("file"):
+            f = Path(d["terrain"]["file"])
+            d["terrain"]["file"] = str(f if f.is_absolute() else (self.base_dir / f).resolve())
+        return d
+
 
 SECTIONS = {"run": RunConfig, "start": StartConfig, "controller": ControllerConfig,
-            "sensors": SensorsConfig, "bounds": BoundsConfig}
+            "sensors": SensorsConfig, "bounds": BoundsConfig, "recording": RecordingConfig}
 
 
 def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
@@ -216,6 +234,12 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
     kwargs.setdefault("name", Path(source).stem if source else "scenario")
     scenario = Scenario(source=source, **kwargs)
     _check_metric_names(scenario, source)
+    rec, run = scenario.recording, scenario.run
+    for key in ("truth_rate", "scene_rate"):
+        rate = getattr(rec, key)
+        ratio = run.sample_rate / rate
+        if rate > run.sample_rate or abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(source, f"recording.{key}", f"must divide run.sample_rate {run.sample_rate:g} Hz (got {rate:g})")
     if scenario.controller.normals == "per_wheel" and not scenario.sensors.force.enabled:
         raise ConfigError(source, "controller.normals", "'per_wheel' needs sensors.force.enabled = true")
     return scenario

@@ -47,6 +47,7 @@ class TickLog:
     localisation: list = field(default_factory=list)  # (x, y, theta) measured
     tracking_error: list = field(default_factory=list)
     scale: list = field(default_factory=list)
+    normals: list = field(default_factory=list)  # (4, 3) estimated contact normals, in R
 
     def append(self, meas: Measurement, out: ControlOutput) -> None:
         self.time.append(meas.time)
@@ -59,6 +60,7 @@ class TickLog:
         self.localisation.append((meas.x, meas.y, meas.theta))
         self.tracking_error.append(out.tracking_error)
         self.scale.append(out.scale)
+        self.normals.append(out.normals)
 
     def array(self, name: str) -> np.ndarray:
         return np.asarray(getattr(self, name), dtype=float)

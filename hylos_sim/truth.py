@@ -51,42 +51,48 @@ class TruthLog:
             return getattr(self, name)[: self.n]
         return getattr(self, name)()
 
-    # --- derived, vectorised over all samples ---------------------------------------------
+    # --- derived, vectorised; ``rows`` (an index array or slice) defaults to every sample ---
 
-    def in_contact(self) -> np.ndarray:
+    def _rows(self, rows):
+        return slice(0, self.n) if rows is None else rows
+
+    def in_contact(self, rows=None) -> np.ndarray:
         """Wheel touching and pressing on the ground. A contact found within the margin but carrying
         no force has no net contact point (the sensor's force-weighted point reads zero)."""
-        found = self.contact[: self.n, :, 0] > CONTACT_FOUND_EPS
-        return found & (np.abs(self.contact[: self.n, :, 1:4]).sum(axis=-1) > MIN_FORCE)
+        c = self.contact[self._rows(rows)]
+        return (c[..., 0] > CONTACT_FOUND_EPS) & (np.abs(c[..., 1:4]).sum(axis=-1) > MIN_FORCE)
 
-    def contact_force(self) -> np.ndarray:
+    def contact_force(self, rows=None) -> np.ndarray:
         """Ground force on each wheel, world frame, (n, 4, 3)."""
-        return -self.contact[: self.n, :, 1:4]
+        return -self.contact[self._rows(rows), :, 1:4]
 
-    def contact_pos(self) -> np.ndarray:
+    def contact_pos(self, rows=None) -> np.ndarray:
         """Contact point of each wheel (NaN when off the ground), (n, 4, 3)."""
-        pos = self.contact[: self.n, :, 4:7].copy()
-        pos[~self.in_contact()] = np.nan
+        pos = self.contact[self._rows(rows), :, 4:7].copy()
+        pos[~self.in_contact(rows)] = np.nan
         return pos
 
-    def normal_force(self) -> np.ndarray:
+    def normal_force(self, rows=None) -> np.ndarray:
         """Normal force on each wheel (N), 0 off the ground: along the sphere's radius at the contact."""
-        r = self.wheel_pos[: self.n] - self.contact[: self.n, :, 4:7]
+        rows = self._rows(rows)
+        r = self.wheel_pos[rows] - self.contact[rows, :, 4:7]
         norm = np.linalg.norm(r, axis=-1, keepdims=True)
         n = np.divide(r, norm, out=np.zeros_like(r), where=norm > 1e-9)
-        fn = np.einsum("nli,nli->nl", self.contact_force(), n)
-        return np.where(self.in_contact(), np.maximum(fn, 0.0), 0.0)
+        fn = np.einsum("nli,nli->nl", self.contact_force(rows), n)
+        return np.where(self.in_contact(rows), np.maximum(fn, 0.0), 0.0)
 
-    def slip(self) -> np.ndarray:
+    def slip(self, rows=None) -> np.ndarray:
         """Speed (m/s) of each wheel's material point at its contact; NaN off the ground."""
-        cv = self.wheel_cvel[: self.n]
-        r = self.contact[: self.n, :, 4:7] - self.com[: self.n, None, :]
+        rows = self._rows(rows)
+        cv = self.wheel_cvel[rows]
+        r = self.contact[rows, :, 4:7] - self.com[rows][:, None, :]
         v = cv[..., 3:] + cross(cv[..., :3], r)
-        return np.where(self.in_contact(), np.linalg.norm(v, axis=-1), np.nan)
+        return np.where(self.in_contact(rows), np.linalg.norm(v, axis=-1), np.nan)
 
-    def power(self) -> np.ndarray:
+    def power(self, rows=None) -> np.ndarray:
         """Sum over actuators of |force x joint speed| (W)."""
-        return np.abs(self.act_force[: self.n] * self.qvel[: self.n][:, self.act_dof]).sum(axis=1)
+        rows = self._rows(rows)
+        return np.abs(self.act_force[rows] * self.qvel[rows][:, self.act_dof]).sum(axis=1)
 
 
 class TruthSampler:

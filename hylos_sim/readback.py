@@ -1,0 +1,179 @@
+"""Reading recordings back with the Rerun SDK: metadata, series, and metrics recomputed from them.
+
+Rerun 0.41 reads recordings through a catalog server; :class:`RecordingReader` starts one on the
+loopback interface for the duration of a ``with`` block. The recomputed metrics use the same
+formulas and the same settle-time rule (whole nanoseconds) as :mod:`hylos_sim.metrics`, so for a
+recording made at ``recording.truth_rate = run.sample_rate`` (the default) they equal the run's.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .errors import HylosError
+
+INSPECT_METRICS = ("pitch_error_max_deg", "pitch_error_rms_deg", "roll_error_max_deg", "roll_error_rms_deg",
+                   "cross_track_max_m", "cross_track_rms_m", "heading_error_max_deg", "slip_max_mps", "slip_rms_mps")
+
+
+class RecordingError(HylosError):
+    """A file that is not a readable, complete hylos-sim recording."""
+
+    def __init__(self, path, message: str):
+        super().__init__(f"{path}: {message}")
+
+
+def _rerun_cli() -> str | None:
+    exe = Path(sys.executable).with_name("rerun")
+    return str(exe) if exe.exists() else shutil.which("rerun")
+
+
+def verify_file(path: Path) -> None:
+    """Refuse a missing, truncated or corrupt file (``rerun rrd verify`` checks the footer)."""
+    if not path.is_file():
+        raise RecordingError(path, "no such recording")
+    cli = _rerun_cli()
+    if cli is None:
+        return
+    r = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    if r.returncode != 0:
+        lines = [ln for ln in (r.stderr + r.stdout).splitlines() if ln.strip() and "INFO" not in ln]
+        why = next((ln.split(": ", 1)[-1] for ln in lines if str(path) in ln), lines[-1] if lines else "verification failed")
+        raise RecordingError(path, f"not a valid recording (truncated or corrupt): {why.strip()}")
+
+
+class RecordingReader:
+    """``with RecordingReader(path) as rec:`` gives ``rec.scenario``, ``rec.versions``, ``rec.series(...)``."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    def __enter__(self) -> "RecordingReader":
+        import rerun as rr
+
+        verify_file(self.path)
+        self._server = rr.server.Server(host="127.0.0.1", datasets={"run": [str(self.path.resolve())]})
+        self._server.__enter__()
+        try:
+            self._dataset = self._server.client().get_dataset("run")
+            if not self._dataset.segment_ids():
+                raise RecordingError(self.path, "holds no recording")
+            self.scenario_text = self._static_text("/meta/scenario")
+            if self.scenario_text is None:
+                raise RecordingError(self.path, "is not a hylos-sim recording (no /meta/scenario)")
+            try:
+                self.scenario = tomllib.loads(self.scenario_text)
+            except tomllib.TOMLDecodeError as exc:
+                raise RecordingError(self.path, f"its /meta/scenario is not valid TOML: {exc}") from None
+            self.versions = tomllib.loads(self._static_text("/meta/versions") or "")
+            end = self._static_text("/meta/run_end")
+            if end is None:
+                raise RecordingError(self.path, "was cut short: it has no end-of-run record (/meta/run_end)")
+            self.run_end = tomllib.loads(end)
+        except BaseException:
+            self._server.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._server.__exit__(*exc)
+
+    def _static_text(self, entity: str) -> str | None:
+        try:
+            table = self._dataset.filter_contents([entity]).reader(index=None).to_arrow_table()
+        except Exception:
+            return None
+        col = f"{entity}:TextDocument:text"
+        if col not in table.column_names or table.num_rows == 0:
+            return None
+        value = table.column(col).to_pylist()[0]
+        return value[0] if isinstance(value, list) else value
+
+    def series(self, entity: str) -> tuple[np.ndarray, np.ndarray]:
+        """(time_ns, values) of a scalar series; values (n,) or (n, k) for multi-series entities."""
+        table = self._dataset.filter_contents([entity]).reader(index="sim_time").to_arrow_table()
+        col = f"{entity}:Scalars:scalars"
+        if col not in table.column_names:
+            raise RecordingError(self.path, f"has no series {entity}")
+        t = table.column("sim_time").cast("int64").to_numpy(zero_copy_only=False)
+        values = table.column(col).to_pylist()
+        keep = [i for i, v in enumerate(values) if v is not None]
+        t = t[keep]
+        vals = np.array([values[i] for i in keep], dtype=float)
+        order = np.argsort(t, kind="stable")
+        vals = vals[order]
+        return t[order], vals[:, 0] if vals.ndim == 2 and vals.shape[1] == 1 else vals
+
+
+def _max(a) -> float:
+    return float(np.max(a)) if len(a) else float("nan")
+
+
+def _rms(a) -> float:
+    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
+
+
+def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
+    """Max and RMS pitch and roll error, path error and slip, from the recorded traces."""
+    settle = float(rec.scenario.get("bounds", {}).get("settle_time", 5.0))
+    settle_ns = int(round(settle * 1e9))
+    out: dict[str, float] = {}
+    for angle in ("pitch", "roll"):
+        t, v = rec.series(f"/posture/{angle}/true")
+        err = np.abs(v[t >= settle_ns])
+        out[f"{angle}_error_max_deg"], out[f"{angle}_error_rms_deg"] = _max(err), _rms(err)
+    t, v = rec.series("/tracking/cross_track")
+    v = v[t >= settle_ns]
+    out["cross_track_max_m"], out["cross_track_rms_m"] = _max(v), _rms(v)
+    t, v = rec.series("/tracking/heading_error")
+    out["heading_error_max_deg"] = _max(np.abs(v[t >= settle_ns]))
+    t, v = rec.series("/contacts/slip")
+    v = v[t >= settle_ns]
+    v = v[np.isfinite(v)]
+    out["slip_max_mps"], out["slip_rms_mps"] = _max(v), _rms(v)
+    return {k: out[k] for k in INSPECT_METRICS}
+
+
+def summary(rec: RecordingReader) -> dict:
+    sc = rec.scenario
+    return {"file": str(rec.path), "scenario": sc.get("name", "?"), "description": sc.get("description", ""),
+            "duration_s": float(sc.get("run", {}).get("duration", float("nan"))),
+            "sim_time_s": float(rec.run_end.get("sim_time", float("nan"))), "status": rec.run_end.get("status", "?"),
+            "versions": rec.versions, "metrics": recorded_metrics(rec)}
+
+
+def plot(rec: RecordingReader, out: Path) -> None:
+    """Pitch and roll against the ground slope, with the bounds, to a PNG (needs matplotlib)."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise HylosError("--plot needs matplotlib: pip install -e \".[plot]\"") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bounds = rec.scenario.get("bounds", {})
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for ax, angle in zip(axes, ("pitch", "roll")):
+        for name, style in (("ground", "k-"), ("true", "C0-"), ("measured", "C7:")):
+            t, v = rec.series(f"/posture/{angle}/{name}")
+            ax.plot(t / 1e9, v, style, lw=1.4 if name != "measured" else 0.8, label=name)
+        b = bounds.get("max", {}).get(f"{angle}_error_max_deg")
+        if b is not None:
+            ax.axhspan(-b, b, color="C0", alpha=0.08, lw=0, label=f"bound +-{b:g}")
+        ax.axvline(float(bounds.get("settle_time", 0.0)), color="0.6", lw=0.8)
+        ax.set_ylabel(f"{angle} (deg)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=4)
+    axes[1].set_xlabel("sim_time (s)")
+    fig.suptitle(f"{rec.scenario.get('name', '')}: {rec.path.name}")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    tmp.replace(out)

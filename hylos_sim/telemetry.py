@@ -1,0 +1,284 @@
+"""What a run sends to Rerun, batched: each call sends the rows logged since the last one.
+
+Entity paths (the public ones are listed in the README), on the ``sim_time`` timeline, and the
+``tick`` sequence for control ticks:
+
+* ``/posture/{pitch,roll}/{true,measured,desired,ground}`` (deg), ``/posture/height`` (m, true zg)
+* ``/posture/{pitch,roll}/bound_{max,min}``: the scenario's bounds, from the settle time on
+* ``/tracking/cross_track`` (m), ``/tracking/heading_error`` (deg), ``/tracking/delta_zeta``
+  (eq. 22: x, y in m and theta in rad, as the controller measured it)
+* ``/joints/{angle,velocity,command}``: 16 series ``<leg>_<joint>`` (deg, rad/s, rad/s)
+* ``/steering/{target,actual}`` (deg, one series per leg), ``/controller/saturation``
+* ``/contacts/normal_force`` (N) and ``/contacts/slip`` (m/s), one series per leg
+* ``/stability/margin`` (N m, force-angle, at the control rate)
+* 3D (``/world``): ``terrain`` mesh, ``path/{reference,actual}``, ``robot/{boxes,capsules,cylinders}``
+  (the model's visual geoms, posed in the world), ``contacts/{points,force,normal_true,normal_estimated}``
+* top view (``/top``): ``path/{reference,actual}``, ``robot``
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import rerun as rr
+
+from .kinematics import LEGS, JOINTS
+from .metrics import margins_at, time_ns, traces
+from .trajectory import wrap_angle
+
+LEG_COLORS = [[230, 90, 40], [40, 140, 230], [240, 180, 30], [120, 190, 70]]
+MESH_MAX_VERTICES = 160  # per side: the terrain mesh is decimated to at most this many vertices
+FORCE_SCALE = 0.004  # m per N for contact force arrows
+NORMAL_LENGTH = 0.12  # m
+PATH_DECIMATE = 10  # samples between points of the actual path strip
+
+
+def _time(t) -> rr.TimeColumn:
+    return rr.TimeColumn("sim_time", duration=time_ns(t).astype("timedelta64[ns]"))
+
+
+class Telemetry:
+    """Sends a Simulation's logs to a RecordingStream, rows ``[sent, now)`` at each :meth:`update`."""
+
+    def __init__(self, sim, rec: rr.RecordingStream):
+        self.sim, self.rec = sim, rec
+        cfg, run = sim.scenario.recording, sim.scenario.run
+        self.truth_every = int(round(run.sample_rate / cfg.truth_rate))
+        self.scene_every = int(round(run.sample_rate / cfg.scene_rate))
+        self.scene = cfg.scene
+        m = sim.model
+        self.qadr = np.array([m.joint(f"{leg}_{j}").qposadr[0] for leg in LEGS for j in JOINTS]).reshape(4, 4)
+        self.vadr = np.array([m.joint(f"{leg}_{j}").dofadr[0] for leg in LEGS for j in JOINTS]).reshape(4, 4)
+        # robot bodies with something to draw
+        self.bodies = [b for b in range(1, m.nbody) if m.body_rootid[b] == sim.idx.platform
+                       and np.any((m.geom_bodyid == b) & (m.geom_group == 2))]
+        self._kin = mujoco.MjData(m)
+        self._truth_sent = 0
+        self._ticks_sent = 0
+
+    # --- static ---------------------------------------------------------------------------
+
+    def log_static(self) -> None:
+        rec, sim = self.rec, self.sim
+        names4 = [f"{leg}" for leg in LEGS]
+        for path in ("/steering/target", "/steering/actual", "/contacts/normal_force", "/contacts/slip"):
+            rec.log(path, rr.SeriesLines(names=names4, colors=LEG_COLORS), static=True)
+        joint_names = [f"{leg}_{j}" for leg in LEGS for j in JOINTS]
+        joint_colors = [c for c in LEG_COLORS for _ in JOINTS]
+        for kind in ("angle", "velocity", "command"):
+            rec.log(f"/joints/{kind}", rr.SeriesLines(names=joint_names, colors=joint_colors), static=True)
+        rec.log("/tracking/delta_zeta", rr.SeriesLines(names=["x", "y", "theta"]), static=True)
+        styles = {"true": ([40, 110, 220], 2.0), "measured": ([150, 150, 150], 1.0), "desired": ([60, 170, 60], 1.0),
+                  "ground": ([20, 20, 20], 2.0), "bound_max": ([220, 60, 60], 1.0), "bound_min": ([220, 60, 60], 1.0)}
+        for angle in ("pitch", "roll"):
+            for name, (color, width) in styles.items():
+                rec.log(f"/posture/{angle}/{name}", rr.SeriesLines(names=[f"{angle} {name}"], colors=[color], widths=[width]), static=True)
+        self._log_bounds()
+        ref = np.stack([sim.path.x, sim.path.y], axis=1)
+        rec.log("/top/path/reference", rr.LineStrips2D([ref], colors=[[60, 170, 60]], radii=[0.01]), static=True)
+        if self.scene:
+            z = sim.terrain.height(ref[:, 0], ref[:, 1]) + 0.01
+            rec.log("/world/path/reference", rr.LineStrips3D([np.c_[ref, z]], colors=[[60, 170, 60]], radii=[0.008]), static=True)
+            self._log_terrain()
+            self._log_robot_geometry()
+
+    def _log_bounds(self) -> None:
+        b, run = self.sim.scenario.bounds, self.sim.scenario.run
+        t = np.array([b.settle_time, run.duration])
+        for angle in ("pitch", "roll"):
+            v = b.max.get(f"{angle}_error_max_deg")
+            if v is None:
+                continue
+            self.rec.send_columns(f"/posture/{angle}/bound_max", [_time(t)], rr.Scalars.columns(scalars=[v, v]))
+            self.rec.send_columns(f"/posture/{angle}/bound_min", [_time(t)], rr.Scalars.columns(scalars=[-v, -v]))
+
+    def _log_terrain(self) -> None:
+        terrain = self.sim.terrain
+        nrow, ncol = terrain.shape
+        rs = max(1, int(np.ceil(nrow / MESH_MAX_VERTICES)))
+        cs = max(1, int(np.ceil(ncol / MESH_MAX_VERTICES)))
+        rows = np.unique(np.r_[np.arange(0, nrow, rs), nrow - 1])
+        cols = np.unique(np.r_[np.arange(0, ncol, cs), ncol - 1])
+        xs = np.linspace(-terrain.size[0] / 2, terrain.size[0] / 2, ncol)[cols]
+        ys = np.linspace(-terrain.size[1] / 2, terrain.size[1] / 2, nrow)[rows]
+        X, Y = np.meshgrid(xs, ys)
+        Z = terrain.heights[np.ix_(rows, cols)]
+        verts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+        r, c = len(rows), len(cols)
+        idx = np.arange(r * c).reshape(r, c)
+        a, b_, cc, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+        tris = np.concatenate([np.stack([a, b_, d], 1), np.stack([a, d, cc], 1)])
+        span = max(float(np.ptp(Z)), 1e-6)
+        shade = ((Z.ravel() - Z.min()) / span * 80 + 120).astype(np.uint8)
+        colors = np.stack([shade, (shade * 0.95).astype(np.uint8), (shade * 0.8).astype(np.uint8)], axis=1)
+        self.rec.log("/world/terrain", rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colors), static=True)
+
+    def _log_robot_geometry(self) -> None:
+        """Static part of the robot's visual geoms, grouped by kind: sizes and colours."""
+        m = self.sim.model
+        groups: dict[str, list[int]] = {"boxes": [], "capsules": [], "cylinders": []}
+        kinds = {int(mujoco.mjtGeom.mjGEOM_BOX): "boxes", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsules",
+                 int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinders"}
+        for g in range(m.ngeom):
+            kind = kinds.get(int(m.geom_type[g]))
+            if kind and int(m.geom_bodyid[g]) in self.bodies and m.geom_group[g] == 2:
+                groups[kind].append(g)
+        self.geoms = {k: np.array(v, dtype=int) for k, v in groups.items() if v}
+        for kind, ids in self.geoms.items():
+            rgba = np.where(m.geom_matid[ids, None] >= 0, m.mat_rgba[np.maximum(m.geom_matid[ids], 0)], m.geom_rgba[ids])
+            colors = (rgba * 255).astype(np.uint8)
+            size = m.geom_size[ids]
+            path = f"/world/robot/{kind}"
+            if kind == "boxes":
+                self.rec.log(path, rr.Boxes3D(half_sizes=size, colors=colors, fill_mode="solid"), static=True)
+            elif kind == "capsules":
+                self.rec.log(path, rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], colors=colors), static=True)
+            else:
+                self.rec.log(path, rr.Cylinders3D(lengths=2 * size[:, 1], radii=size[:, 0], colors=colors, fill_mode="solid"), static=True)
+
+    # --- per batch --------------------------------------------------------------------------
+
+    def update(self) -> None:
+        sim = self.sim
+        a, b = self._truth_sent, sim.truth.n
+        if b > a:
+            self._truth(a, b)
+            if self.scene:
+                self._scene(a, b)
+            self._truth_sent = b
+        a, b = self._ticks_sent, len(sim.ticks)
+        if b > a:
+            self._ticks(a, b)
+            self._ticks_sent = b
+
+    def _scalars(self, path: str, t, values: np.ndarray) -> None:
+        """One scalar series (n,) or several (n, k) at times ``t`` (array, or a prebuilt TimeColumn)."""
+        values = np.asarray(values, dtype=float)
+        cols = rr.Scalars.columns(scalars=values.ravel())
+        if values.ndim == 2:
+            cols = cols.partition([values.shape[1]] * values.shape[0])
+        self.rec.send_columns(path, [t if isinstance(t, rr.TimeColumn) else _time(t)], cols)
+
+    def _truth(self, a: int, b: int) -> None:
+        sim, log = self.sim, self.sim.truth
+        rows = np.arange(a, b)
+        rows = rows[rows % self.truth_every == 0]
+        if rows.size == 0:
+            return
+        lo, hi = rows[0], rows[-1] + 1
+        tr = traces(sim, lo, hi)
+        sel = rows - lo
+        t = tr["time"][sel]
+        tc = _time(t)
+        for angle in ("pitch", "roll"):
+            self._scalars(f"/posture/{angle}/true", tc, np.degrees(tr[angle][sel]))
+            self._scalars(f"/posture/{angle}/ground", tc, np.degrees(tr[f"ground_{angle}"][sel]))
+        self._scalars("/posture/height", tc, tr["height"][sel])
+        self._scalars("/tracking/cross_track", tc, sim.path.cross_track(tr["x"][sel], tr["y"][sel]))
+        theta_d = np.interp(t, sim.path.t, sim.path.theta)
+        self._scalars("/tracking/heading_error", tc, np.degrees(wrap_angle(theta_d - tr["yaw"][sel])))
+        q, v = log.qpos[rows], log.qvel[rows]
+        self._scalars("/joints/angle", tc, np.degrees(q[:, self.qadr.ravel()]))
+        self._scalars("/joints/velocity", tc, v[:, self.vadr.ravel()])
+        self._scalars("/steering/actual", tc, np.degrees(q[:, self.qadr[:, 2]]))
+        self._scalars("/contacts/normal_force", tc, log.normal_force(rows))
+        self._scalars("/contacts/slip", tc, log.slip(rows))
+
+    def _ticks(self, a: int, b: int) -> None:
+        sim, ticks = self.sim, self.sim.ticks
+        t = np.asarray(ticks.time[a:b])
+        tc = _time(t)
+        seq = rr.TimeColumn("tick", sequence=np.arange(a, b))
+        meas = np.degrees(np.asarray(ticks.measured[a:b]))
+        des = np.asarray(ticks.desired[a:b])
+        for k, angle in enumerate(("roll", "pitch")):
+            self.rec.send_columns(f"/posture/{angle}/measured", [tc, seq], rr.Scalars.columns(scalars=meas[:, k]))
+            self.rec.send_columns(f"/posture/{angle}/desired", [tc, seq], rr.Scalars.columns(scalars=np.degrees(des[:, k])))
+        self._scalars("/joints/command", tc, np.asarray(ticks.targets[a:b]))
+        self._scalars("/steering/target", tc, np.degrees(np.asarray(ticks.gamma_target[a:b])))
+        self._scalars("/tracking/delta_zeta", tc, np.asarray(ticks.tracking_error[a:b]))
+        self._scalars("/controller/saturation", tc, np.asarray(ticks.scale[a:b]))
+        # true force-angle margin at the control ticks
+        log = sim.truth
+        rows = np.searchsorted(time_ns(log.time[: log.n]), time_ns(t))
+        rows = np.minimum(rows, log.n - 1)
+        self._scalars("/stability/margin", tc, margins_at(sim, rows))
+        if self.scene and ticks.normals:
+            R = log.xmat[rows]
+            n = np.einsum("nij,nlj->nli", R, np.asarray(ticks.normals[a:b]))
+            origin = log.contact[rows, :, 4:7]
+            ok = log.in_contact(rows)
+            self._arrows("/world/contacts/normal_estimated", tc, origin, n * NORMAL_LENGTH, ok, [250, 200, 40])
+
+    def _arrows(self, path, tc, origins, vectors, mask, color) -> None:
+        counts = mask.sum(axis=1)
+        self.rec.send_columns(path, [tc], rr.Arrows3D.columns(
+            origins=origins[mask], vectors=vectors[mask], colors=np.tile(color, (int(counts.sum()), 1))).partition(counts))
+
+    def _scene(self, a: int, b: int) -> None:
+        sim, log, m, d = self.sim, self.sim.truth, self.sim.model, self._kin
+        rows = np.arange(a, b)
+        rows = rows[rows % self.scene_every == 0]
+        if rows.size == 0:
+            return
+        t = log.time[rows]
+        tc = _time(t)
+        ids = np.concatenate(list(self.geoms.values()))
+        pos = np.zeros((len(rows), len(ids), 3))
+        mats = np.zeros((len(rows), len(ids), 3, 3))
+        for k, r in enumerate(rows):
+            d.qpos[:] = log.qpos[r]
+            mujoco.mj_kinematics(m, d)
+            pos[k] = d.geom_xpos[ids]
+            mats[k] = d.geom_xmat[ids].reshape(-1, 3, 3)
+        quat = matrix_to_xyzw(mats)
+        start = 0
+        for kind, g in self.geoms.items():
+            sl = slice(start, start + len(g))
+            start += len(g)
+            n = [len(g)] * len(rows)
+            p, q = pos[:, sl], quat[:, sl]
+            if kind == "capsules":  # Rerun's capsule starts at its origin and runs along +z
+                half = m.geom_size[g, 1]
+                p = p - mats[:, sl, :, 2] * half[None, :, None]
+                cols = rr.Capsules3D.columns(translations=p.reshape(-1, 3), quaternions=q.reshape(-1, 4))
+            elif kind == "boxes":
+                cols = rr.Boxes3D.columns(centers=p.reshape(-1, 3), quaternions=q.reshape(-1, 4))
+            else:
+                cols = rr.Cylinders3D.columns(centers=p.reshape(-1, 3), quaternions=q.reshape(-1, 4))
+            self.rec.send_columns(f"/world/robot/{kind}", [tc], cols.partition(n))
+        ok = log.in_contact(rows)
+        cpos = log.contact[rows, :, 4:7]
+        counts = ok.sum(axis=1)
+        self.rec.send_columns("/world/contacts/points", [tc],
+                              rr.Points3D.columns(positions=cpos[ok], radii=np.full(int(counts.sum()), 0.015)).partition(counts))
+        force = log.contact_force(rows)
+        self._arrows("/world/contacts/force", tc, cpos, force * FORCE_SCALE, ok, [230, 60, 60])
+        n_true = sim.terrain.normal(cpos[..., 0], cpos[..., 1])
+        self._arrows("/world/contacts/normal_true", tc, cpos, n_true * NORMAL_LENGTH, ok, [60, 200, 90])
+        base = log.qpos[rows, sim.idx.root_qpos: sim.idx.root_qpos + 2]
+        self.rec.send_columns("/top/robot", [tc], rr.Points2D.columns(positions=base, radii=np.full(len(t), 0.05)))
+        # the path so far, decimated; one strip, re-sent each batch
+        self.rec.set_time("sim_time", duration=np.timedelta64(int(time_ns(t[-1])), "ns"))
+        xy = log.qpos[: b: PATH_DECIMATE, sim.idx.root_qpos: sim.idx.root_qpos + 2]
+        self.rec.log("/top/path/actual", rr.LineStrips2D([xy], colors=[[40, 110, 220]], radii=[0.01]))
+        z = log.qpos[: b: PATH_DECIMATE, sim.idx.root_qpos + 2]
+        self.rec.log("/world/path/actual", rr.LineStrips3D([np.c_[xy, z]], colors=[[40, 110, 220]], radii=[0.006]))
+
+
+def matrix_to_xyzw(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), Shepperd's method."""
+    R = np.asarray(R, float)
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    cand = np.stack([tr, R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    q = np.zeros(R.shape[:-2] + (4,))
+    s = np.sqrt(np.maximum(1.0 + 2.0 * np.take_along_axis(cand, k[..., None], -1)[..., 0] - tr, 1e-12)) * 2.0
+    w = [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]]
+    case0 = np.stack([w[0] / s, w[1] / s, w[2] / s, 0.25 * s], -1)
+    case1 = np.stack([0.25 * s, (R[..., 0, 1] + R[..., 1, 0]) / s, (R[..., 0, 2] + R[..., 2, 0]) / s, w[0] / s], -1)
+    case2 = np.stack([(R[..., 0, 1] + R[..., 1, 0]) / s, 0.25 * s, (R[..., 1, 2] + R[..., 2, 1]) / s, w[1] / s], -1)
+    case3 = np.stack([(R[..., 0, 2] + R[..., 2, 0]) / s, (R[..., 1, 2] + R[..., 2, 1]) / s, 0.25 * s, w[2] / s], -1)
+    for i, c in enumerate((case0, case1, case2, case3)):
+        q = np.where((k == i)[..., None], c, q)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)

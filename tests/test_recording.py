@@ -1,0 +1,160 @@
+"""Recordings: what is recorded is the truth, inspect recomputes the run's metrics, runs replay."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from hylos_sim import Simulation
+from hylos_sim.metrics import compute_series, time_ns, traces
+from hylos_sim.readback import INSPECT_METRICS, RecordingError, RecordingReader, recorded_metrics
+from hylos_sim.recording import Recorder
+from hylos_sim.scenario import SCENARIO_DIR
+
+SHORT = {"run.duration": 8.0, "terrain.kind": "slope", "terrain.pitch_deg": -8.0, "terrain.roll_deg": 5.0,
+         "terrain.size": [12.0, 6.0], "path.length": 1.0}
+
+
+def cli(*args, cwd=None, **kw):
+    return subprocess.run([sys.executable, "-m", "hylos_sim", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300, **kw)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """One short run recorded through the Recorder, with the simulation kept for comparison."""
+    path = tmp_path_factory.mktemp("rec") / "run.rrd"
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", SHORT)
+    rec = Recorder(sim, path)
+    while sim.step_control():
+        rec.update()
+    assert rec.close() == path
+    return sim, path
+
+
+def test_recorded_true_attitude_equals_the_ground_truth(recorded):
+    sim, path = recorded
+    tr = traces(sim)
+    with RecordingReader(path) as rec:
+        for angle in ("pitch", "roll"):
+            t, v = rec.series(f"/posture/{angle}/true")
+            np.testing.assert_array_equal(t, time_ns(tr["time"]))
+            np.testing.assert_array_equal(v, np.degrees(tr[angle]))
+        t, v = rec.series("/posture/pitch/measured")
+        np.testing.assert_array_equal(v, np.degrees(np.asarray(sim.ticks.measured)[:, 1]))
+        t, v = rec.series("/joints/angle")
+        assert v.shape == (sim.truth.n, 16)
+        np.testing.assert_allclose(v[:, 0], np.degrees(sim.truth.view("qpos")[:, sim.model.joint("fl_alpha").qposadr[0]]))
+        assert rec.versions["mujoco"] and rec.run_end["status"] == "complete"
+
+
+def test_inspect_metrics_equal_the_run_metrics(recorded):
+    sim, path = recorded
+    metrics, _ = compute_series(sim)
+    with RecordingReader(path) as rec:
+        again = recorded_metrics(rec)
+    for name in INSPECT_METRICS:
+        assert again[name] == metrics[name], name
+
+
+def test_the_recording_carries_the_scenario_as_run(recorded):
+    sim, path = recorded
+    with RecordingReader(path) as rec:
+        assert rec.scenario["run"]["duration"] == 8.0 and rec.scenario["terrain"]["pitch_deg"] == -8.0
+        assert "name" not in rec.scenario["terrain"]  # self-contained
+
+
+def test_from_rrd_reproduces_the_metrics_exactly(recorded, tmp_path):
+    sim, path = recorded
+    r = cli("run", "--from-rrd", path, "--json", tmp_path / "m.json", "--quiet", cwd=path.parent)
+    assert r.returncode == 0, r.stderr
+    metrics, _ = compute_series(sim)
+    again = json.loads((tmp_path / "m.json").read_text())["metrics"]
+    assert again == pytest.approx(metrics, rel=0, abs=0)
+    assert (path.parent / f"{sim.scenario.name}.rrd").exists() or (path.parent / "flat_line.rrd").exists()
+
+
+def test_inspect_cli_prints_compares_and_writes_json(recorded, tmp_path):
+    _, path = recorded
+    r = cli("inspect", path, "--compare", path, "--json", tmp_path / "i.json")
+    assert r.returncode == 0, r.stderr
+    assert "flat_line" in r.stdout and "mujoco" in r.stdout and "pitch_error_max_deg" in r.stdout
+    data = json.loads((tmp_path / "i.json").read_text())
+    assert data["run"]["metrics"] == data["compare"]["metrics"]
+    assert all(v == 0 for v in data["difference"].values())
+
+
+@pytest.mark.parametrize("content,words", [
+    (b"definitely not an rrd file", "not a valid recording"),
+    (None, "no such recording"),
+])
+def test_corrupt_or_missing_files_are_refused_in_one_line(tmp_path, content, words):
+    f = tmp_path / "bad.rrd"
+    if content is not None:
+        f.write_bytes(content)
+    r = cli("inspect", f)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def test_truncated_recording_is_refused(recorded, tmp_path):
+    _, path = recorded
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    r = cli("inspect", cut)
+    assert r.returncode == 2 and "truncated or corrupt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_foreign_recording_is_refused(tmp_path):
+    import rerun as rr
+
+    f = tmp_path / "foreign.rrd"
+    rec = rr.RecordingStream("someone_else", recording_id="x", send_properties=False)
+    rec.set_sinks(rr.FileSink(str(f)))
+    rec.log("/points", rr.Points3D([[0, 0, 0]]))
+    rec.flush()
+    rec.disconnect()
+    with pytest.raises(RecordingError, match="not a hylos-sim recording"):
+        with RecordingReader(f):
+            pass
+
+
+def test_ctrl_c_leaves_a_valid_recording_and_the_metrics_so_far(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", str(SCENARIO_DIR / "paper_slopes.toml"),
+                             "--rrd", str(tmp_path / "cut.rrd")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path)
+    deadline = time.time() + 120
+    while not (tmp_path / "cut.rrd.tmp").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "pitch_error_max_deg" in out
+    assert (tmp_path / "cut.rrd").exists() and not (tmp_path / "cut.rrd.tmp").exists()
+    from hylos_sim.readback import verify_file
+
+    verify_file(tmp_path / "cut.rrd")  # rerun rrd verify accepts it
+    with RecordingReader(tmp_path / "cut.rrd") as rec:
+        assert rec.run_end["status"].startswith("interrupted")
+        assert 0 < rec.run_end["sim_time"] < 76.0
+
+
+def test_matrix_to_quaternion_round_trip():
+    import mujoco
+    from hylos_sim.telemetry import matrix_to_xyzw
+
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    mats = np.zeros((50, 9))
+    for i in range(50):
+        mujoco.mju_quat2Mat(mats[i], q[i])
+    xyzw = matrix_to_xyzw(mats.reshape(50, 3, 3))
+    wxyz = xyzw[:, [3, 0, 1, 2]]
+    np.testing.assert_allclose(np.abs(np.sum(wxyz * q, axis=1)), 1.0, atol=1e-12)  # same rotation, up to sign
