@@ -158,6 +158,63 @@ def cmd_inspect(args) -> int:
     return 0
 
 
+def _bar(done: int, total: int, failed: int, start: float) -> str:
+    width = 30
+    fill = int(width * done / max(total, 1))
+    elapsed = time.perf_counter() - start
+    eta = elapsed / max(done, 1) * (total - done)
+    return f"\r  [{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs, {failed} not passing, ETA {eta:4.0f} s"
+
+
+def cmd_sweep(args) -> int:
+    from . import sweep as sw
+
+    spec = sw.load_sweep(args.sweep)
+    out = Path(args.out or Path("results") / spec.name)
+    if args.fresh and (out / "runs.jsonl").exists():
+        (out / "runs.jsonl").unlink()
+    runner = sw.SweepRun(spec, out, rrd=args.rrd)
+    total = len(spec.points())
+    already = sum(1 for p in spec.points() if sw.run_id(p) in runner.done())
+    where = args.address or f"an embedded Dask cluster, {args.workers or os.cpu_count()} workers"
+    print(f"hylos-sim sweep {spec.name}: {total} runs of {spec.scenario.name} on {where}"
+          + (f", {already} already done (resuming)" if already else ""), file=sys.stderr)
+    executor, close = sw.remote_executor(args.address) if args.address else sw.local_executor(args.workers)
+    state = {"failed": 0, "start": time.perf_counter()}
+
+    tty = sys.stderr.isatty()
+
+    def progress(done, n, row):
+        state["failed"] += not row["passed"]
+        if args.quiet:
+            return
+        if tty:
+            print(_bar(done, n, state["failed"], state["start"]), end="", file=sys.stderr, flush=True)
+        elif done == n or done % max(1, n // 10) == 0:
+            print(_bar(done, n, state["failed"], state["start"]).lstrip("\r"), file=sys.stderr, flush=True)
+
+    try:
+        rows = runner.execute(executor, progress)
+    except KeyboardInterrupt:
+        print(f"\nhylos-sim: sweep interrupted; finished runs are kept in {runner.log_path}: run it again to resume",
+              file=sys.stderr)
+        return 130
+    finally:
+        try:
+            executor.shutdown(wait=False)
+        finally:
+            close()
+    if not args.quiet and tty:
+        print(file=sys.stderr)
+    written = sw.write_results(rows, out, csv=args.csv)
+    print(sw.summarise(rows))
+    if args.plot:
+        sw.plot_summary(rows, Path(args.plot))
+        written.append(Path(args.plot))
+    print("results: " + ", ".join(map(str, written)))
+    return 1 if (args.check and not all(r["passed"] for r in rows)) else 0
+
+
 def _describe(path: Path) -> str:
     try:
         data = read_toml(path)
@@ -202,6 +259,18 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--json", metavar="PATH", help="write the summary as JSON")
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
     ins.set_defaults(func=cmd_inspect)
+    sw = sub.add_parser("sweep", help="run a parameter sweep on a Dask cluster; one results table")
+    sw.add_argument("sweep", help="sweep TOML file")
+    sw.add_argument("--out", metavar="DIR", help="output folder (default: results/<sweep name>)")
+    sw.add_argument("--address", metavar="ADDR", help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: embedded)")
+    sw.add_argument("--workers", type=int, help="embedded cluster: worker processes (default: one per core)")
+    sw.add_argument("--csv", action="store_true", help="also write results.csv")
+    sw.add_argument("--rrd", action="store_true", help="write each run's recording into <out>/rrd/")
+    sw.add_argument("--plot", metavar="OUT.png", help="draw the spread of the errors (needs matplotlib)")
+    sw.add_argument("--fresh", action="store_true", help="forget finished runs instead of resuming")
+    sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=cmd_sweep)
     ls = sub.add_parser("list", help="list scenarios and terrains")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(func=cmd_list)

@@ -27,10 +27,35 @@ from .sensors import Measurement, SensorSuite
 from .terrain import build_terrain
 from .truth import TruthLog, TruthSampler
 
+MODEL_CACHE_SIZE = 8  # compiled models kept per process (a sweep's runs share terrains)
+_MODEL_CACHE: dict[str, tuple] = {}
+
 TIPOVER_DEG = 60.0  # platform roll or pitch beyond which the run is a tipover
 FOOTPRINT_MARGIN = 0.5  # m: the path must stay this far inside the terrain's edge
 WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
             mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)
+
+
+def _terrain_and_model(sc: Scenario):
+    """The scenario's terrain and compiled model; a copy of a cached model when the terrain repeats."""
+    import copy
+    import json
+
+    from .config import to_dict
+
+    stamp = None
+    if getattr(sc.terrain, "file", ""):  # a heightmap: its file may change between runs
+        f = Path(sc.terrain.file) if Path(sc.terrain.file).is_absolute() else sc.base_dir / sc.terrain.file
+        stamp = [f.stat().st_size, f.stat().st_mtime_ns] if f.is_file() else None
+    key = json.dumps([to_dict(sc.terrain), str(sc.base_dir), sc.run.physics_dt, stamp], sort_keys=True)
+    hit = _MODEL_CACHE.get(key)
+    if hit is None:
+        terrain = build_terrain(sc.terrain, sc.base_dir, sc.source)
+        hit = (terrain, build_model(terrain, sc.run.physics_dt))
+        if len(_MODEL_CACHE) >= MODEL_CACHE_SIZE:
+            _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+        _MODEL_CACHE[key] = hit
+    return hit[0], copy.copy(hit[1])
 
 
 @dataclass
@@ -89,7 +114,7 @@ class Simulation:
 
     def __init__(self, scenario: Scenario):
         self.scenario = sc = scenario
-        self.terrain = build_terrain(sc.terrain, sc.base_dir, sc.source)
+        self.terrain, self.model = _terrain_and_model(sc)
         start = (sc.start.x, sc.start.y, np.radians(sc.start.yaw_deg))
         if not self.terrain.contains(start[0], start[1], FOOTPRINT_MARGIN):
             raise ConfigError(sc.source, "start", f"({start[0]:g}, {start[1]:g}) is not {FOOTPRINT_MARGIN} m inside the terrain of size {list(self.terrain.size)}")
@@ -100,7 +125,6 @@ class Simulation:
             raise ConfigError(sc.source, "path", f"leaves the terrain at ({self.path.x[i]:.2f}, {self.path.y[i]:.2f}) m "
                               f"(terrain {self.terrain.size[0]:g} x {self.terrain.size[1]:g} m, margin {FOOTPRINT_MARGIN} m)")
         run = sc.run
-        self.model = build_model(self.terrain, run.physics_dt)
         self.data = mujoco.MjData(self.model)
         self.params = robot_params(self.model)
         self.idx = Indices(self.model)

@@ -1,0 +1,114 @@
+"""Sweeps on the embedded Dask engine: same metrics as single runs, failures recorded, resume."""
+
+import json
+
+import pyarrow.parquet as pq
+import pytest
+
+from hylos_sim import Simulation
+from hylos_sim.errors import ConfigError
+from hylos_sim.scenario import SCENARIO_DIR
+from hylos_sim.sweep import SweepRun, load_sweep, local_executor, run_id, write_results
+
+BASE = f"""
+[sweep]
+name = "t"
+scenario = "{SCENARIO_DIR / 'flat_line.toml'}"
+mode = "grid"
+[fixed]
+"run.duration" = 3.0
+"""
+
+
+def sweep_file(tmp_path, vary: str, extra: str = "") -> str:
+    p = tmp_path / "s.toml"
+    p.write_text(BASE + extra + "\n[vary]\n" + vary)
+    return p
+
+
+@pytest.fixture(scope="module")
+def executor():
+    ex, close = local_executor(2)
+    yield ex
+    ex.shutdown(wait=False)
+    close()
+
+
+def test_sweep_metrics_equal_the_same_runs_one_by_one(tmp_path, executor):
+    spec = load_sweep(sweep_file(tmp_path, '"sensors.inclinometer.noise_deg" = [0.0, 0.3]\n"run.seed" = [1, 2]'))
+    rows = SweepRun(spec, tmp_path / "out").execute(executor)
+    assert len(rows) == 4
+    for row in rows:
+        alone = Simulation.from_file(spec.scenario, row["overrides"]).run()
+        assert row["metrics"] == pytest.approx(alone.metrics, rel=0, abs=0), row["overrides"]
+
+
+def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, executor):
+    vary = '"terrain.roll_deg" = [0.0, 50.0]\n"controller.posture" = [false]'
+    p = sweep_file(tmp_path, vary)
+    p.write_text(p.read_text().replace('"run.duration" = 3.0', '"run.duration" = 3.0\n"terrain.kind" = "slope"\n"terrain.size" = [8.0, 8.0]'))
+    spec = load_sweep(p)
+    rows = SweepRun(spec, tmp_path / "out").execute(executor)
+    by_roll = {r["overrides"]["terrain.roll_deg"]: r for r in rows}
+    assert by_roll[0.0]["error"] is None and by_roll[0.0]["metrics"]["sim_time_s"] == pytest.approx(3.0)
+    assert "tipover" in by_roll[50.0]["error"] and not by_roll[50.0]["passed"]
+    assert by_roll[50.0]["metrics"]["sim_time_s"] < 3.0  # the metrics up to the stop are kept
+
+
+def test_a_resumed_sweep_does_not_redo_finished_runs(tmp_path, executor):
+    out = tmp_path / "out"
+    first = load_sweep(sweep_file(tmp_path, '"run.seed" = [1, 2]'))
+    SweepRun(first, out).execute(executor)
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 2
+    # an interrupted write leaves a torn last line: it is ignored, not fatal
+    with (out / "runs.jsonl").open("a") as f:
+        f.write('{"run_id": "torn", "overr')
+    bigger = load_sweep(sweep_file(tmp_path, '"run.seed" = [1, 2, 3]'))
+    seen = []
+    rows = SweepRun(bigger, out).execute(executor, progress=lambda done, n, row: seen.append(row["overrides"]))
+    assert seen == [{"run.duration": 3.0, "run.seed": 3}]  # only the new run ran
+    assert [r["overrides"]["run.seed"] for r in rows] == [1, 2, 3]
+
+
+def test_results_table_reads_back_with_pyarrow(tmp_path, executor):
+    spec = load_sweep(sweep_file(tmp_path, '"run.seed" = [1, 2]'))
+    out = tmp_path / "out"
+    rows = SweepRun(spec, out).execute(executor)
+    paths = write_results(rows, out, csv=True)
+    table = pq.read_table(out / "results.parquet")
+    assert table.num_rows == 2 and (out / "results.csv").exists()
+    assert table.column("run.seed").to_pylist() == [1, 2]
+    assert table.column("pitch_error_max_deg").to_pylist() == [r["metrics"]["pitch_error_max_deg"] for r in rows]
+    assert table.column("run_id").to_pylist() == [run_id(r["overrides"]) for r in rows]
+    assert all(json.loads(o)["run.duration"] == 3.0 for o in table.column("overrides").to_pylist())
+
+
+def test_random_mode_is_seeded(tmp_path):
+    extra = 'samples = 5\nseed = 3\n'
+    text = '"sensors.inclinometer.noise_deg" = { uniform = [0.0, 0.5] }\n"run.seed" = { randint = [0, 100] }'
+    p = sweep_file(tmp_path, text)
+    p.write_text(p.read_text().replace('mode = "grid"', 'mode = "random"\n' + extra))
+    a, b = load_sweep(p).points(), load_sweep(p).points()
+    assert a == b and len(a) == 5 and len({pt["run.seed"] for pt in a}) > 1
+    assert all(0.0 <= pt["sensors.inclinometer.noise_deg"] <= 0.5 for pt in a)
+
+
+@pytest.mark.parametrize("vary,key,words", [
+    ('"run.durtion" = [1.0]', "vary (run.durtion)", "unknown key"),
+    ('"run.duration" = [-1.0]', "vary (run.duration)", "greater than 0"),
+    ('"run.seed" = { uniform = [0, 1] }', "vary.run.seed.uniform", "random draw"),
+    ('"run.seed" = []', "vary.run.seed", "empty"),
+])
+def test_bad_sweeps_are_refused_before_any_run(tmp_path, vary, key, words):
+    with pytest.raises(ConfigError) as err:
+        load_sweep(sweep_file(tmp_path, vary))
+    assert err.value.key == key and words in str(err.value)
+
+
+def test_shipped_sweeps_load():
+    from pathlib import Path
+
+    files = sorted((Path(__file__).resolve().parent.parent / "sweeps").glob("*.toml"))
+    assert files
+    for f in files:
+        assert load_sweep(f).points()
