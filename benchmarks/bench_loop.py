@@ -54,6 +54,19 @@ def main() -> None:
     loop_rtf, bare_rtf = args.seconds / wall, rate * bare.scenario.run.physics_dt
     print(f"  paper_slopes: closed loop {loop_rtf:.1f}x real time, bare mj_step {bare_rtf:.1f}x, ratio {loop_rtf / bare_rtf:.2f}")
 
+    print("\nthe controller's compute per tick against its budget (one control period):")
+    ctrl = loop.controller
+    meas = loop.sensors.read(loop.model, loop.data, loop.idx)
+    per = []
+    for _ in range(2000):
+        t0 = time.perf_counter()
+        ctrl.step(meas)
+        per.append(time.perf_counter() - t0)
+    per = np.array(per)
+    budget = 1.0 / loop.scenario.run.control_rate
+    print(f"  mean {per.mean() * 1e6:.0f} us, p99 {np.percentile(per, 99) * 1e6:.0f} us, max {per.max() * 1e6:.0f} us: "
+          f"{per.mean() / budget:.4f} of the {budget * 1e3:.0f} ms budget (p99 {np.percentile(per, 99) / budget:.4f})")
+
 
 if __name__ == "__main__":
     main()

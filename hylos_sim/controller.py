@@ -75,7 +75,7 @@ class PaperController:
         if self.gamma_target is None:
             self.gamma_target = meas.gamma.copy()
         legs = leg_kinematics(p, meas.alpha, meas.beta)
-        sigma = wheel_axle(legs, p, meas.gamma)
+        sigma = wheel_axle(legs, p, meas.gamma) if cfg.normals == "per_wheel" else None
         normals = estimate_normals(p, legs, meas.phi, meas.psi, cfg.normals, meas.forces, sigma)
         posture, points = measure_posture(p, legs, normals, meas.phi, meas.psi)
         desired = desired_posture(p, legs, points, posture, self.height, self.x_nominal, cfg.desired_posture)

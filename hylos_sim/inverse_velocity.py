@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LegState, RobotParams, cross, leg_jacobian, wheel_axle
+from .kinematics import LegState, RobotParams, cross, wheel_axle
 
 SINGULAR_DET = 1e-4  # m^2: |det| of the 2 x 2 leg system below which it is damped
 DAMPING = 1e-2  # m: damping of the least-squares solve near the singularity
@@ -37,27 +37,37 @@ class LegRates:
     contact_velocity: np.ndarray  # (4, 3) V: contact velocity without wheel spin, tangential part
 
 
+def centre_jacobian(state: LegState) -> tuple[np.ndarray, np.ndarray]:
+    """d(C_i)/d(alpha) and d(C_i)/d(beta) in R: the wheel centre's velocity per unit joint rate, (4, 3) each."""
+    return cross(state.axis, state.centre - state.hip), cross(state.axis, state.centre - state.knee)
+
+
 def wheelbase_jacobian(state: LegState) -> np.ndarray:
     """j_i of eq. 12: d(x_i)/d(alpha, beta), the x rate in R of the wheel centre, shape (4, 2).
 
     The contact point is C_i - rw n_i with n_i held, so its x rate is the wheel centre's.
     (As printed, eq. 12 uses cosines: that measures alpha from the vertical.)
     """
-    da = cross(state.axis, state.centre - state.hip)
-    db = cross(state.axis, state.centre - state.knee)
+    da, db = centre_jacobian(state)
     return np.stack([da[:, 0], db[:, 0]], axis=-1)
 
 
 def solve_leg_rates(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve the per-leg 2 x 2 systems A (4, 2, 2) x = b (4, 2); damped least squares near singular."""
-    det = np.linalg.det(A)
-    x = np.empty_like(b)
-    for i in range(A.shape[0]):
-        if abs(det[i]) > SINGULAR_DET:
-            x[i] = np.linalg.solve(A[i], b[i])
-        else:
-            At = A[i].T
-            x[i] = np.linalg.solve(At @ A[i] + DAMPING**2 * np.eye(2), At @ b[i])
+    """Solve the per-leg 2 x 2 systems A (4, 2, 2) x = b (4, 2); damped least squares near singular.
+
+    Cramer's rule, vectorised over the legs; where |det A| < SINGULAR_DET the damped normal
+    equations (A^T A + DAMPING^2 I) x = A^T b are solved instead.
+    """
+    a11, a12, a21, a22 = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+    det = a11 * a22 - a12 * a21
+    ok = np.abs(det) > SINGULAR_DET
+    safe = np.where(ok, det, 1.0)
+    x = np.stack([(a22 * b[:, 0] - a12 * b[:, 1]) / safe, (a11 * b[:, 1] - a21 * b[:, 0]) / safe], axis=-1)
+    if not ok.all():
+        At = np.swapaxes(A, 1, 2)
+        M = At @ A + DAMPING**2 * np.eye(2)
+        damped = np.linalg.solve(M, (At @ b[:, :, None]))[:, :, 0]
+        x = np.where(ok[:, None], x, damped)
     return x
 
 
@@ -71,9 +81,7 @@ def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_pr
     """
     gamma_prev = np.asarray(gamma_prev, float)
     Vs = np.einsum("lji,lj->li", state.steer_rot, V)  # V in the steering body frame, before gamma
-    # heading directions at gamma = 0 and 90 deg in that frame: axle x axis, and axis x that
-    h0 = cross(params.wheel_axis, params.steer_axis)
-    h1 = cross(params.steer_axis, h0)
+    h0, h1 = _heading_axes(params)
     vx, vy = np.einsum("li,li->l", Vs, h0), np.einsum("li,li->l", Vs, h1)
     base = np.arctan2(vy, vx)
     cands = base[:, None] + np.pi * np.arange(-3, 4)[None, :]
@@ -83,6 +91,18 @@ def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_pr
     cost = np.where(inside | ~inside.any(axis=1, keepdims=True), np.abs(cands - gamma_prev[:, None]), np.inf)
     best = cands[np.arange(4), np.argmin(cost, axis=1)]
     return np.where(np.hypot(vx, vy) < min_speed, gamma_prev, best)
+
+
+_HEADING: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _heading_axes(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """Heading directions at gamma = 0 and 90 deg in the steering frame (axle x axis, axis x that)."""
+    hit = _HEADING.get(id(params))
+    if hit is None:
+        h0 = cross(params.wheel_axis, params.steer_axis)
+        hit = _HEADING[id(params)] = (h0, cross(params.steer_axis, h0))
+    return hit
 
 
 def wheel_rate(state: LegState, params: RobotParams, gamma: np.ndarray, normals: np.ndarray,
@@ -108,11 +128,14 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
     n = np.asarray(normals, float)
     points = state.centre - params.rw[:, None] * n
     base = v[None, :] + cross(w[None, :], points)  # v + omega x r_i
-    sigma0 = wheel_axle(state, params, gamma_prev)
-    J = leg_jacobian(state, params, sigma0, points)
+    # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
+    # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)
+    dc_da, dc_db = centre_jacobian(state)
+    axn = params.rw[:, None] * cross(state.axis, n)
+    Ja, Jb = dc_da - axn, dc_db - axn
     if leg_rates is None:
-        jx = wheelbase_jacobian(state)
-        A = np.stack([np.stack([np.einsum("li,li->l", n, J[:, :, 0]), np.einsum("li,li->l", n, J[:, :, 1])], -1), jx], 1)
+        jx = np.stack([dc_da[:, 0], dc_db[:, 0]], axis=-1)  # eq. 12: d(x_i)/d(alpha, beta)
+        A = np.stack([np.stack([np.einsum("li,li->l", n, Ja), np.einsum("li,li->l", n, Jb)], -1), jx], 1)
         rhs_n = -np.einsum("li,li->l", n, base)
         if normal_rate is not None:
             rhs_n = rhs_n + np.asarray(normal_rate, float)
@@ -120,7 +143,7 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
         ab = solve_leg_rates(A, b)
     else:
         ab = np.asarray(leg_rates, float)
-    V = base + ab[:, 0, None] * J[:, :, 0] + ab[:, 1, None] * J[:, :, 1]
+    V = base + ab[:, 0, None] * Ja + ab[:, 1, None] * Jb
     V = V - np.einsum("li,li->l", V, n)[:, None] * n  # tangential part (zero normal part when solved)
     gamma = steering_angle(state, params, V, gamma_prev, min_speed)
     omega = wheel_rate(state, params, gamma, n, V)

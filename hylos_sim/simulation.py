@@ -58,40 +58,53 @@ def _terrain_and_model(sc: Scenario):
     return hit[0], copy.copy(hit[1])
 
 
-@dataclass
 class TickLog:
-    """What the controller saw and did, one row per control tick."""
+    """What the controller saw and did, one row per control tick, in arrays allocated for the run.
 
-    time: list = field(default_factory=list)
-    measured: list = field(default_factory=list)  # (phi, psi)
-    desired: list = field(default_factory=list)  # (phi, psi, zg)
-    posture: list = field(default_factory=list)  # measured posture vector (7,)
-    targets: list = field(default_factory=list)  # (16,)
-    gamma_target: list = field(default_factory=list)
-    reference: list = field(default_factory=list)  # u_d
-    localisation: list = field(default_factory=list)  # (x, y, theta) measured
-    tracking_error: list = field(default_factory=list)
-    scale: list = field(default_factory=list)
-    normals: list = field(default_factory=list)  # (4, 3) estimated contact normals, in R
+    Fields are ``(capacity, ...)`` arrays; ``len(log)`` rows are filled. Indexing a field with a
+    slice gives those rows (``log.measured[a:b]``); ``log.array(name)`` gives all filled rows.
+    """
+
+    SHAPES = {"time": (), "measured": (2,), "desired": (3,), "posture": (7,), "targets": (16,),
+              "gamma_target": (4,), "reference": (3,), "localisation": (3,), "tracking_error": (3,),
+              "scale": (), "normals": (4, 3)}
+
+    def __init__(self, capacity: int):
+        self.n = 0
+        self.capacity = max(1, capacity)
+        for name, shape in self.SHAPES.items():
+            setattr(self, name, np.full((self.capacity,) + shape, 0.0))  # written: the pages are resident now
 
     def append(self, meas: Measurement, out: ControlOutput) -> None:
-        self.time.append(meas.time)
-        self.measured.append((meas.phi, meas.psi))
-        self.desired.append((out.desired.phi, out.desired.psi, out.desired.zg))
-        self.posture.append(out.posture.vector())
-        self.targets.append(out.targets.ravel().copy())
-        self.gamma_target.append(out.gamma_target)
-        self.reference.append(out.reference)
-        self.localisation.append((meas.x, meas.y, meas.theta))
-        self.tracking_error.append(out.tracking_error)
-        self.scale.append(out.scale)
-        self.normals.append(out.normals)
+        if self.n == self.capacity:
+            self._grow()
+        k = self.n
+        self.time[k] = meas.time
+        self.measured[k] = (meas.phi, meas.psi)
+        self.desired[k] = (out.desired.phi, out.desired.psi, out.desired.zg)
+        self.posture[k] = out.posture.vector()
+        self.targets[k] = out.targets.ravel()
+        self.gamma_target[k] = out.gamma_target
+        self.reference[k] = out.reference
+        self.localisation[k] = (meas.x, meas.y, meas.theta)
+        self.tracking_error[k] = out.tracking_error
+        self.scale[k] = out.scale
+        self.normals[k] = out.normals
+        self.n = k + 1
+
+    def _grow(self) -> None:
+        for name in self.SHAPES:
+            old = getattr(self, name)
+            new = np.zeros((2 * self.capacity,) + old.shape[1:])
+            new[: self.capacity] = old
+            setattr(self, name, new)
+        self.capacity *= 2
 
     def array(self, name: str) -> np.ndarray:
-        return np.asarray(getattr(self, name), dtype=float)
+        return getattr(self, name)[: self.n]
 
     def __len__(self) -> int:
-        return len(self.time)
+        return self.n
 
 
 @dataclass
@@ -135,7 +148,7 @@ class Simulation:
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
         self.truth = TruthLog(self.model, self.idx, self.n_ticks * (run.steps_per_control // run.steps_per_sample) + 2)
-        self.ticks = TickLog()
+        self.ticks = TickLog(self.n_ticks)
         self._sampler = TruthSampler(self.model, self.idx, self.truth)
         self._schedule = self._make_schedule(run.steps_per_control, run.steps_per_sample, run.latency_steps)
         self._pending: np.ndarray | None = None

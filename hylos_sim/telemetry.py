@@ -203,7 +203,7 @@ class Telemetry:
         rows = np.searchsorted(time_ns(log.time[: log.n]), time_ns(t))
         rows = np.minimum(rows, log.n - 1)
         self._scalars("/stability/margin", tc, margins_at(sim, rows))
-        if self.scene and ticks.normals:
+        if self.scene:
             R = log.xmat[rows]
             n = np.einsum("nij,nlj->nli", R, np.asarray(ticks.normals[a:b]))
             origin = log.contact[rows, :, 4:7]

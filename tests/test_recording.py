@@ -45,7 +45,7 @@ def test_recorded_true_attitude_equals_the_ground_truth(recorded):
             np.testing.assert_array_equal(t, time_ns(tr["time"]))
             np.testing.assert_array_equal(v, np.degrees(tr[angle]))
         t, v = rec.series("/posture/pitch/measured")
-        np.testing.assert_array_equal(v, np.degrees(np.asarray(sim.ticks.measured)[:, 1]))
+        np.testing.assert_array_equal(v, np.degrees(sim.ticks.array("measured")[:, 1]))
         t, v = rec.series("/joints/angle")
         assert v.shape == (sim.truth.n, 16)
         np.testing.assert_allclose(v[:, 0], np.degrees(sim.truth.view("qpos")[:, sim.model.joint("fl_alpha").qposadr[0]]))

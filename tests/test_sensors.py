@@ -43,7 +43,7 @@ def test_inclinometer_at_rest_on_a_slope_reads_the_platform_tilt(scenario_file, 
     readings = []
     for _ in range(10):
         sim.step_control()
-        readings.append(sim.ticks.measured[-1])
+        readings.append(sim.ticks.array("measured")[-1])
     from hylos_sim.sensors import true_attitude
     _, psi, phi = true_attitude(sim.data, sim.idx)
     err = np.degrees(np.asarray(readings) - [phi, psi])
@@ -59,7 +59,7 @@ def test_ideal_inclinometer_reads_truth_exactly(scenario_file):
     for _ in range(5):
         _, psi, phi = true_attitude(sim.data, sim.idx)  # the state the next tick reads
         sim.step_control()
-        assert sim.ticks.measured[-1] == pytest.approx((phi, psi), abs=1e-12)
+        assert sim.ticks.array("measured")[-1] == pytest.approx((phi, psi), abs=1e-12)
 
 
 def test_encoders_are_quantised(scenario_file):
