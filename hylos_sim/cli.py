@@ -27,10 +27,10 @@ def _overrides(items: list[str]) -> dict:
 
 def _write_json(path: Path, data: dict) -> None:
     """Write atomically: a results file is never left half-written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    from .files import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def format_metrics(metrics: dict[str, float], failures=()) -> str:
@@ -220,17 +220,19 @@ def _describe(path: Path) -> str:
         data = read_toml(path)
     except ConfigError as exc:
         return f"(unreadable: {exc.message})"
-    return data.get("description", data.get("terrain", {}).get("description", "")) if isinstance(data, dict) else ""
+    if not isinstance(data, dict):
+        return ""
+    return data.get("description") or data.get("terrain", {}).get("description") or data.get("sweep", {}).get("description", "")
 
 
 def cmd_list(args) -> int:
-    from .scenario import SCENARIO_DIR, TERRAIN_DIR
+    from .scenario import ROOT, SCENARIO_DIR, TERRAIN_DIR
 
     if args.metrics:
         for name, (unit, doc) in METRICS.items():
             print(f"  {name:<24} {unit:<5} {doc}")
         return 0
-    for title, folder in (("scenarios", SCENARIO_DIR), ("terrains", TERRAIN_DIR)):
+    for title, folder in (("scenarios", SCENARIO_DIR), ("terrains", TERRAIN_DIR), ("sweeps", ROOT / "sweeps")):
         print(f"{title} ({folder}):")
         for p in sorted(folder.glob("*.toml")):
             print(f"  {p.stem:<18} {_describe(p)}")
@@ -271,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
-    ls = sub.add_parser("list", help="list scenarios and terrains")
+    ls = sub.add_parser("list", help="list scenarios, terrains and sweeps")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(func=cmd_list)
     return parser

@@ -104,13 +104,17 @@ def traces(sim: "Simulation", start: int = 0, stop: int | None = None) -> dict[s
             "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2], "height": true_height(sim.terrain, xmat, pos, wheels)}
 
 
-def _max(a) -> float:
+def max_or_nan(a) -> float:
     """Largest value; NaN when there is no sample (a run that ended before the settle time)."""
     return float(np.max(a)) if len(a) else float("nan")
 
 
-def _rms(a) -> float:
+def rms_or_nan(a) -> float:
+    """Root mean square; NaN when there is no sample."""
     return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
+
+
+_max, _rms = max_or_nan, rms_or_nan
 
 
 def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Series]]:

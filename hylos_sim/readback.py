@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import HylosError
+from .files import atomic_path, pyplot
+from .metrics import max_or_nan as _max
+from .metrics import rms_or_nan as _rms
 
 INSPECT_METRICS = ("pitch_error_max_deg", "pitch_error_rms_deg", "roll_error_max_deg", "roll_error_rms_deg",
                    "cross_track_max_m", "cross_track_rms_m", "heading_error_max_deg", "slip_max_mps", "slip_rms_mps")
@@ -111,14 +114,6 @@ class RecordingReader:
         return t[order], vals[:, 0] if vals.ndim == 2 and vals.shape[1] == 1 else vals
 
 
-def _max(a) -> float:
-    return float(np.max(a)) if len(a) else float("nan")
-
-
-def _rms(a) -> float:
-    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
-
-
 def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
     """Max and RMS pitch and roll error, path error and slip, from the recorded traces."""
     settle = float(rec.scenario.get("bounds", {}).get("settle_time", 5.0))
@@ -150,13 +145,7 @@ def summary(rec: RecordingReader) -> dict:
 
 def plot(rec: RecordingReader, out: Path) -> None:
     """Pitch and roll against the ground slope, with the bounds, to a PNG (needs matplotlib)."""
-    try:
-        import matplotlib
-    except ImportError:
-        raise HylosError("--plot needs matplotlib: pip install -e \".[plot]\"") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     bounds = rec.scenario.get("bounds", {})
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for ax, angle in zip(axes, ("pitch", "roll")):
@@ -173,7 +162,6 @@ def plot(rec: RecordingReader, out: Path) -> None:
     axes[1].set_xlabel("sim_time (s)")
     fig.suptitle(f"{rec.scenario.get('name', '')}: {rec.path.name}")
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)

@@ -43,6 +43,7 @@ import numpy as np
 
 from .config import read_toml
 from .errors import ConfigError, HylosError
+from .files import atomic_path, pyplot
 
 GRID_SPECS = ("range", "linspace")
 RANDOM_SPECS = ("uniform", "normal", "randint", "choice")
@@ -289,18 +290,13 @@ def write_results(rows: list[dict], out_dir: Path, csv: bool = False) -> list[Pa
     import pyarrow.parquet as pq
 
     table = results_table(rows)
-    written = []
-    target = out_dir / "results.parquet"
-    tmp = target.with_name(target.name + ".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, target)
-    written.append(target)
+    written = [out_dir / "results.parquet"]
+    with atomic_path(written[0]) as tmp:
+        pq.write_table(table, tmp)
     if csv:
-        target = out_dir / "results.csv"
-        tmp = target.with_name(target.name + ".tmp")
-        pacsv.write_csv(table, tmp)
-        os.replace(tmp, target)
-        written.append(target)
+        written.append(out_dir / "results.csv")
+        with atomic_path(written[1]) as tmp:
+            pacsv.write_csv(table, tmp)
     return written
 
 
@@ -329,13 +325,7 @@ def summarise(rows: list[dict], worst: int = 5) -> str:
 
 
 def plot_summary(rows: list[dict], out: Path) -> None:
-    try:
-        import matplotlib
-    except ImportError:
-        raise HylosError('--plot needs matplotlib: pip install -e ".[plot]"') from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     ok = [r for r in rows if r["metrics"].get("pitch_error_max_deg") is not None]
     p = [r["metrics"]["pitch_error_max_deg"] for r in ok]
     q = [r["metrics"]["roll_error_max_deg"] for r in ok]
@@ -349,7 +339,6 @@ def plot_summary(rows: list[dict], out: Path) -> None:
     axes[1].set_xlabel("max error (deg)")
     axes[1].legend()
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)

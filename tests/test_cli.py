@@ -80,8 +80,27 @@ def test_check_fails_on_a_broken_bound_and_names_it(tmp_path):
 def test_list_shows_scenarios_terrains_and_metrics():
     r = cli("list")
     assert r.returncode == 0
-    for name in ("paper_slopes", "flat_line", "paper_course", "irregular"):
+    for name in ("paper_slopes", "flat_line", "paper_course", "irregular", "paper_seeds"):
         assert name in r.stdout
     assert "the paper's experiment" in r.stdout
     r = cli("list", "--metrics")
     assert "pitch_error_max_deg" in r.stdout and "deg" in r.stdout
+
+
+def test_sweep_command_writes_the_results_and_a_summary(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(f'[sweep]\nscenario = "{FLAT}"\n[fixed]\n"run.duration" = 2.0\n[vary]\n"run.seed" = [1, 2]\n')
+    r = cli("sweep", f, "--out", tmp_path / "out", "--csv", "--workers", "1", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "results.parquet").exists() and (tmp_path / "out" / "results.csv").exists()
+    assert "of 2 runs kept their bounds" in r.stdout and "worst" in r.stdout
+    again = cli("sweep", f, "--out", tmp_path / "out", "--workers", "1", "--quiet", cwd=tmp_path)
+    assert again.returncode == 0 and "2 already done (resuming)" in again.stderr
+
+
+def test_bad_sweep_file_is_one_line_exit_2(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(f'[sweep]\nscenario = "{FLAT}"\n[vary]\n"run.duration" = [1.0, -2.0]\n')
+    r = cli("sweep", f, "--out", tmp_path / "out")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "run.duration" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
