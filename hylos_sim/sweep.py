@@ -202,7 +202,7 @@ def local_executor(workers: int | None = None):
 
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=40)
+                           dashboard_address="127.0.0.1:0", silence_logs=40)  # any free loopback port
     client = Client(cluster)
     return client.get_executor(pure=False), lambda: (client.close(), cluster.close())
 

@@ -104,3 +104,12 @@ def test_bad_sweep_file_is_one_line_exit_2(tmp_path):
     r = cli("sweep", f, "--out", tmp_path / "out")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "run.duration" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_output_piped_into_a_closed_reader_is_not_a_traceback():
+    p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "list", "--metrics"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()  # like `| head -0`
+    err = p.stderr.read().decode()
+    p.wait(timeout=60)
+    assert "Traceback" not in err
