@@ -37,18 +37,27 @@ def _rerun_cli() -> str | None:
     return str(exe) if exe.exists() else shutil.which("rerun")
 
 
-def verify_file(path: Path) -> None:
-    """Refuse a missing, truncated or corrupt file (``rerun rrd verify`` checks the footer)."""
+def verify_file(path: Path) -> bool:
+    """Refuse a missing or corrupt file (``rerun rrd verify``); returns whether it has its footer.
+
+    A file without Rerun's footer (an index written at the end) is not refused here: recordings
+    streamed to a viewer's server and saved by it have none. Whether the run in it is complete is
+    decided by its end-of-run record (:class:`RecordingReader`).
+    """
     if not path.is_file():
         raise RecordingError(path, "no such recording")
     cli = _rerun_cli()
     if cli is None:
-        return
+        return True
     r = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
-    if r.returncode != 0:
-        lines = [ln for ln in (r.stderr + r.stdout).splitlines() if ln.strip() and "INFO" not in ln]
-        why = next((ln.split(": ", 1)[-1] for ln in lines if str(path) in ln), lines[-1] if lines else "verification failed")
-        raise RecordingError(path, f"not a valid recording (truncated or corrupt): {why.strip()}")
+    if r.returncode == 0:
+        return True
+    lines = [ln for ln in (r.stderr + r.stdout).splitlines() if ln.strip() and "INFO" not in ln]
+    problems = [ln.split(": ", 1)[-1].strip() for ln in lines if str(path) in ln]
+    if problems and all("Missing RRD footer" in p for p in problems):
+        return False
+    why = problems[0] if problems else (lines[-1] if lines else "verification failed")
+    raise RecordingError(path, f"not a valid recording (corrupt): {why}")
 
 
 class RecordingReader:
@@ -60,13 +69,13 @@ class RecordingReader:
     def __enter__(self) -> "RecordingReader":
         import rerun as rr
 
-        verify_file(self.path)
+        self.has_footer = verify_file(self.path)
         self._server = rr.server.Server(host="127.0.0.1", datasets={"run": [str(self.path.resolve())]})
         self._server.__enter__()
         try:
             self._dataset = self._server.client().get_dataset("run")
             if not self._dataset.segment_ids():
-                raise RecordingError(self.path, "holds no recording")
+                raise RecordingError(self.path, "holds no recording (truncated or corrupt)")
             self.scenario_text = self._static_text("/meta/scenario")
             if self.scenario_text is None:
                 raise RecordingError(self.path, "is not a hylos-sim recording (no /meta/scenario)")
@@ -77,7 +86,8 @@ class RecordingReader:
             self.versions = tomllib.loads(self._static_text("/meta/versions") or "")
             end = self._static_text("/meta/run_end")
             if end is None:
-                raise RecordingError(self.path, "was cut short: it has no end-of-run record (/meta/run_end)")
+                raise RecordingError(self.path, "is truncated: it has no end-of-run record (/meta/run_end)"
+                                     + ("" if self.has_footer else " and no Rerun footer"))
             self.run_end = tomllib.loads(end)
         except BaseException:
             self._server.__exit__(None, None, None)

@@ -89,7 +89,7 @@ def test_inspect_cli_prints_compares_and_writes_json(recorded, tmp_path):
 
 
 @pytest.mark.parametrize("content,words", [
-    (b"definitely not an rrd file", "not a valid recording"),
+    (b"definitely not an rrd file", "not a valid recording (corrupt)"),
     (None, "no such recording"),
 ])
 def test_corrupt_or_missing_files_are_refused_in_one_line(tmp_path, content, words):
@@ -107,7 +107,7 @@ def test_truncated_recording_is_refused(recorded, tmp_path):
     cut = tmp_path / "cut.rrd"
     cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     r = cli("inspect", cut)
-    assert r.returncode == 2 and "truncated or corrupt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert r.returncode == 2 and "truncated" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
 def test_foreign_recording_is_refused(tmp_path):
@@ -158,3 +158,34 @@ def test_matrix_to_quaternion_round_trip():
     xyzw = matrix_to_xyzw(mats.reshape(50, 3, 3))
     wxyz = xyzw[:, [3, 0, 1, 2]]
     np.testing.assert_allclose(np.abs(np.sum(wxyz * q, axis=1)), 1.0, atol=1e-12)  # same rotation, up to sign
+
+
+def test_connect_streams_to_a_running_viewer_server(tmp_path):
+    """--connect URL: a headless Rerun server (`rerun --save`, on loopback) receives the run."""
+    import socket
+
+    from hylos_sim.readback import _rerun_cli
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "received.rrd"
+    server = subprocess.Popen([_rerun_cli(), "--save", str(out), "--port", str(port), "--bind", "127.0.0.1"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:  # wait until it listens
+            with socket.socket() as probe:
+                if probe.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        r = cli("run", SCENARIO_DIR / "flat_line.toml", "--set", "run.duration=2", "--no-rrd", "--quiet",
+                "--connect", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        time.sleep(1.0)
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=60)
+    with RecordingReader(out) as rec:
+        t, v = rec.series("/posture/pitch/true")
+        assert len(t) == 201 and rec.run_end["status"] == "complete"
