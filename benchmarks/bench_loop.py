@@ -43,16 +43,34 @@ def main() -> None:
         rate = bare_rate(sim, int(args.seconds / sim.scenario.run.physics_dt))
         print(f"  {name:<15} {sim.model.hfield_nrow[0] * sim.model.hfield_ncol[0]:>8} {rate:>9.0f} {rate * sim.scenario.run.physics_dt:>11.1f}x")
 
-    print("\nclosed loop (sensors + controller + ground truth, no recording) vs bare mj_step, same model and steps:")
+    print("\nclosed loop (sensors + controller + ground truth, no recording) vs bare mj_step, interleaved:")
+    print("  each 1 s chunk is run twice from the same MuJoCo state: bare mj_step, then the closed loop")
     sc = SCENARIO_DIR / "paper_slopes.toml"
     loop = Simulation.from_file(sc, {"run.duration": args.seconds})
-    t0 = time.perf_counter()
-    loop.run()
-    wall = time.perf_counter() - t0
-    bare = Simulation.from_file(sc, {"run.duration": args.seconds})
-    rate = bare_rate(bare, int(args.seconds / bare.scenario.run.physics_dt))
-    loop_rtf, bare_rtf = args.seconds / wall, rate * bare.scenario.run.physics_dt
-    print(f"  paper_slopes: closed loop {loop_rtf:.1f}x real time, bare mj_step {bare_rtf:.1f}x, ratio {loop_rtf / bare_rtf:.2f}")
+    m, d = loop.model, loop.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.zeros(mujoco.mj_stateSize(m, spec))
+    ticks = int(loop.scenario.run.control_rate)
+    n = loop.scenario.run.steps_per_control
+    bare_t = loop_t = bare_w = loop_w = 0.0
+    while loop.tick < loop.n_ticks:
+        mujoco.mj_getState(m, d, state, spec)
+        w0, t0 = time.perf_counter(), time.thread_time()
+        for _ in range(ticks):
+            mujoco.mj_step(m, d, nstep=n)
+        bare_t += time.thread_time() - t0
+        bare_w += time.perf_counter() - w0
+        mujoco.mj_setState(m, d, state, spec)
+        w0, t0 = time.perf_counter(), time.thread_time()
+        for _ in range(ticks):
+            if not loop.step_control():
+                break
+        loop_t += time.thread_time() - t0
+        loop_w += time.perf_counter() - w0
+    print(f"  paper_slopes {args.seconds:g} s, CPU time of this thread: bare mj_step {args.seconds / bare_t:.1f}x real time, "
+          f"closed loop {args.seconds / loop_t:.1f}x, ratio {bare_t / loop_t:.2f}")
+    print(f"  (wall time, which the machine's other load moves: bare {args.seconds / bare_w:.1f}x, "
+          f"closed loop {args.seconds / loop_w:.1f}x, ratio {bare_w / loop_w:.2f})")
 
     print("\nthe controller's compute per tick against its budget (one control period):")
     ctrl = loop.controller

@@ -83,25 +83,28 @@ def skew(a: np.ndarray) -> np.ndarray:
     return k
 
 
-_SKEW_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+_SKEW_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_EYE = np.eye(3)
 
 
 def _skew_pair(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """[a]x and [a]x^2, cached: the joint axes are constants of the model."""
-    key = axis.tobytes() + str(axis.shape).encode()
-    pair = _SKEW_CACHE.get(key)
-    if pair is None:
+    """[a]x and [a]x^2, cached by array identity: the joint axes are constants of the model."""
+    hit = _SKEW_CACHE.get(id(axis))
+    if hit is None or hit[0] is not axis:
         k = skew(axis)
-        pair = _SKEW_CACHE[key] = (k, k @ k)
-    return pair
+        hit = _SKEW_CACHE[id(axis)] = (axis, k, k @ k)
+    return hit[1], hit[2]
 
 
 def axis_rotation(axis: np.ndarray, angle) -> np.ndarray:
     """Rotation matrices about unit ``axis`` (..., 3) by ``angle`` (...) (Rodrigues)."""
-    axis = np.ascontiguousarray(axis, float)
+    if isinstance(axis, np.ndarray) and axis.dtype == float:
+        k, k2 = _skew_pair(axis)
+    else:
+        k = skew(np.asarray(axis, float))
+        k2 = k @ k
     angle = np.asarray(angle, float)[..., None, None]
-    k, k2 = _skew_pair(axis)
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k2
+    return _EYE + np.sin(angle) * k + (1 - np.cos(angle)) * k2
 
 
 def rot_x(a):

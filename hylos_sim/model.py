@@ -101,6 +101,8 @@ class Indices:
         self.gyro = int(m.sensor("imu_gyro").adr[0])
         self.platform = int(m.body("platform").id)
         self.imu_site = int(m.site("imu").id)
+        if m.site_bodyid[self.imu_site] != self.platform or not np.allclose(m.site_pos[self.imu_site], 0.0):
+            raise ValueError("the imu site must sit at the platform body's origin (G)")
         self.wheel_bodies = np.array([m.body(f"{leg}_wheel").id for leg in LEGS])
         self.wheel_geoms = np.array([m.geom(f"{leg}_wheel_collision").id for leg in LEGS])
         self.root_qpos = int(m.joint("root").qposadr[0])

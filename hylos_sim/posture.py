@@ -97,22 +97,28 @@ def twist_load(forces: np.ndarray, normals: np.ndarray) -> float:
     return float(TWIST_MODE @ fn * 2.0 / total) if total > 1e-6 else 0.0
 
 
+_FRACTION: dict[int, tuple[RobotParams, float]] = {}
+
+
 def _moving_fraction(params: RobotParams) -> float:
     """Share of the mass that moves with a common wheelbase shift (shanks, wheels, half thighs)."""
-    m = params.link_mass
-    return float((0.5 * m[:, 0] + m[:, 1] + m[:, 2]).sum() / params.total_mass)
-
-
-def _horizontal(tilt: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    return (np.atleast_2d(vectors) @ tilt.T)[:, :2]
+    hit = _FRACTION.get(id(params))
+    if hit is None or hit[0] is not params:
+        m = params.link_mass
+        hit = _FRACTION[id(params)] = (params, float((0.5 * m[:, 0] + m[:, 1] + m[:, 2]).sum() / params.total_mass))
+    return hit[1]
 
 
 def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: float, psi: float) -> float:
-    """Common wheelbase shift (m, along x of R) that puts the projected COM on the contact centre."""
+    """Common wheelbase shift (m, along x of R) that puts the projected COM on the contact centre.
+
+    With the tilt T = Ry(psi) Rx(phi), the horizontal projection of a vector r of R is (T r)[:2];
+    the platform's x axis projects to e = T[:2, 0].
+    """
     tilt = tilt_matrix(phi, psi)
-    com = centre_of_mass(params, legs)
-    e = _horizontal(tilt, np.array([1.0, 0.0, 0.0]))[0]
-    gap = (_horizontal(tilt, com)[0] - _horizontal(tilt, points.mean(axis=0))[0]) @ e / max(e @ e, 1e-9)
+    gap_r = centre_of_mass(params, legs) - points.mean(axis=0)
+    e = tilt[:2, 0]
+    gap = (tilt[:2] @ gap_r) @ e / max(e @ e, 1e-9)
     return gap / (1.0 - _moving_fraction(params))
 
 

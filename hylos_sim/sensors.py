@@ -79,11 +79,9 @@ class Inclinometer:
         if self.cfg.mode == "ideal":
             return
         R = d.site_xmat[idx.imu_site].reshape(3, 3)
-        # velocity of the site: cvel is (rot, lin) about the robot's COM, world-aligned
-        cv = d.cvel[idx.platform]
-        r = d.site_xpos[idx.imu_site] - d.subtree_com[idx.platform]
-        w = cv[:3]
-        v = cv[3:] + np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
+        # the imu site is at the platform's origin (checked in Indices): the free joint's linear
+        # velocity, world frame, is the site's
+        v = d.qvel[idx.root_qvel: idx.root_qvel + 3].copy()
         if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
             self.filtered = R.T @ self._g
         else:

@@ -153,6 +153,8 @@ class Simulation:
         self._schedule = self._make_schedule(run.steps_per_control, run.steps_per_sample, run.latency_steps)
         self._pending: np.ndarray | None = None
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
+        self._warning_index = np.array([int(w) for w in WARNINGS])
+        self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
         self._sampler.sample(self.data)
         self.sensors.sample(self.data, self.idx)
 
@@ -206,16 +208,16 @@ class Simulation:
 
     def _check(self) -> None:
         d = self.data
-        counts = np.array([d.warning[w].number for w in WARNINGS])
+        counts = d.warning.number[self._warning_index]
         if np.any(counts > self._warnings):
             w = WARNINGS[int(np.argmax(counts > self._warnings))]
             self._warnings = counts
             raise SimulationError(f"MuJoCo warning {w.name} (instability)", self.time)
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             raise SimulationError("NaN in the state", self.time)
-        R = d.xmat[self.idx.platform].reshape(3, 3)
-        tilt = np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
-        if tilt > TIPOVER_DEG:
+        cos_tilt = d.xmat[self.idx.platform, 8]  # R[2, 2]: the platform z axis against the vertical
+        if cos_tilt < self._cos_tipover:
+            tilt = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
             raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)
 
     def run(self, on_tick: Callable[["Simulation"], None] | None = None) -> RunResult:

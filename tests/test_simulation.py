@@ -49,8 +49,9 @@ def test_same_scenario_and_seed_give_the_same_traces():
 
 def test_robot_starts_resting_on_the_terrain_wherever_its_height():
     for dz in (0.0, 1.7):
+        # legs held (posture off): resting means all four wheels loaded and no drop or sinking
         over = {"terrain.kind": "slope", "terrain.pitch_deg": -12.0, "terrain.roll_deg": 5.0, "run.duration": 1.0,
-                "start.x": -1.0 + dz, "terrain.size": [8.0, 4.0]}
+                "start.x": -1.0 + dz, "terrain.size": [8.0, 4.0], "controller.posture": False, "path.start_delay": 10.0}
         sim = Simulation.from_file(FLAT, over)
         sim.run()
         fn = sim.truth.view("normal_force")[-1]
