@@ -72,6 +72,30 @@ def main() -> None:
     print(f"  (wall time, which the machine's other load moves: bare {args.seconds / bare_w:.1f}x, "
           f"closed loop {args.seconds / loop_w:.1f}x, ratio {bare_w / loop_w:.2f})")
 
+    # how much of the gap is physics: bare mj_step from the start, with constant targets and with
+    # the loop's own targets replayed tick by tick
+    print("\nthe physics share of the gap: bare mj_step over the same run, from the same start:")
+    targets = loop.ticks.array("targets")
+    replay = Simulation.from_file(sc, {"run.duration": args.seconds})
+    m2, d2 = replay.model, replay.data
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.zeros(mujoco.mj_stateSize(m2, full))
+    mujoco.mj_getState(m2, d2, start, full)
+    cost = {}
+    for label, use in (("constant targets", False), ("the loop's targets replayed", True)):
+        mujoco.mj_setState(m2, d2, start, full)
+        iters, t0 = 0, time.thread_time()
+        for k in range(len(targets)):
+            if use:
+                d2.ctrl[replay.idx.ctrl] = targets[k]
+            for _ in range(10):
+                mujoco.mj_step(m2, d2, nstep=n // 10)
+                iters += d2.solver_niter[0]
+        cost[label] = time.thread_time() - t0
+        print(f"  {label}: {args.seconds / cost[label]:.1f}x real time, {iters / (len(targets) * 10):.2f} solver iterations a step")
+    ceiling = cost["constant targets"] / cost["the loop's targets replayed"]
+    print(f"  a closed loop with no software cost at all would score {ceiling:.2f} against constant targets")
+
     print("\nthe controller's compute per tick against its budget (one control period):")
     ctrl = loop.controller
     meas = loop.sensors.read(loop.model, loop.data, loop.idx)
