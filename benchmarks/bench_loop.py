@@ -78,21 +78,24 @@ def main() -> None:
     targets = loop.ticks.array("targets")
     replay = Simulation.from_file(sc, {"run.duration": args.seconds})
     m2, d2 = replay.model, replay.data
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    full = mujoco.mjtState.mjSTATE_INTEGRATION  # includes ctrl: every pass starts from the same targets
     start = np.zeros(mujoco.mj_stateSize(m2, full))
     mujoco.mj_getState(m2, d2, start, full)
-    cost = {}
-    for label, use in (("constant targets", False), ("the loop's targets replayed", True)):
-        mujoco.mj_setState(m2, d2, start, full)
-        iters, t0 = 0, time.thread_time()
-        for k in range(len(targets)):
-            if use:
-                d2.ctrl[replay.idx.ctrl] = targets[k]
-            for _ in range(10):
-                mujoco.mj_step(m2, d2, nstep=n // 10)
-                iters += d2.solver_niter[0]
-        cost[label] = time.thread_time() - t0
-        print(f"  {label}: {args.seconds / cost[label]:.1f}x real time, {iters / (len(targets) * 10):.2f} solver iterations a step")
+    cost, iterations = {}, {}
+    for _ in range(3):  # alternating repeats, best of each: the machine is shared
+        for label, use in (("constant targets", False), ("the loop's targets replayed", True)):
+            mujoco.mj_setState(m2, d2, start, full)
+            iters, t0 = 0, time.thread_time()
+            for k in range(len(targets)):
+                if use:
+                    d2.ctrl[replay.idx.ctrl] = targets[k]
+                for _ in range(10):
+                    mujoco.mj_step(m2, d2, nstep=n // 10)
+                    iters += d2.solver_niter[0]
+            cost[label] = min(cost.get(label, np.inf), time.thread_time() - t0)
+            iterations[label] = iters / (len(targets) * 10)
+    for label in cost:
+        print(f"  {label}: {args.seconds / cost[label]:.1f}x real time, {iterations[label]:.2f} solver iterations a step")
     ceiling = cost["constant targets"] / cost["the loop's targets replayed"]
     print(f"  a closed loop with no software cost at all would score {ceiling:.2f} against constant targets")
 
