@@ -25,7 +25,7 @@ control buys.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,7 +51,6 @@ class ControlOutput:
     tracking_error: np.ndarray  # (3,) Delta zeta
     reference: np.ndarray  # (3,) u_d
     scale: float  # saturation scale applied (1: none)
-    extra: dict = field(default_factory=dict)
 
 
 class PaperController:

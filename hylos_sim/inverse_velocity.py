@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LegState, RobotParams, cross, wheel_axle
+from .kinematics import LegState, RobotParams, contact_points, cross, wheel_axle
 
 SINGULAR_DET = 1e-4  # m^2: |det| of the 2 x 2 leg system below which it is damped
 DAMPING = 1e-2  # m: damping of the least-squares solve near the singularity
@@ -126,7 +126,7 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
     eq. 10 with a right-hand side, used to bring the contacts back onto one plane.
     """
     n = np.asarray(normals, float)
-    points = state.centre - params.rw[:, None] * n
+    points = contact_points(state, params, n)
     base = v[None, :] + cross(w[None, :], points)  # v + omega x r_i
     # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
     # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)

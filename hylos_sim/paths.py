@@ -88,10 +88,6 @@ class ReferencePath:
         self.wz = np.gradient(self.theta, t) if len(t) > 1 else np.zeros_like(x)
 
     @property
-    def end_time(self) -> float:
-        return float(self.t[-1])
-
-    @property
     def length(self) -> float:
         return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
 

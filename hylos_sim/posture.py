@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, cross, rot_x, rot_y
+from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, contact_points, cross, rot_x, rot_y
 
 SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
 STABILITY_CANDIDATES = 17  # shifts tried by the stability rule
@@ -38,11 +38,6 @@ class Posture:
 def tilt_matrix(phi: float, psi: float) -> np.ndarray:
     """Ry(psi) Rx(phi): the platform's attitude without its yaw."""
     return rot_y(psi) @ rot_x(phi)
-
-
-def gravity_up(phi: float, psi: float) -> np.ndarray:
-    """The world's up direction in R, from roll and pitch."""
-    return tilt_matrix(phi, psi).T @ np.array([0.0, 0.0, 1.0])
 
 
 def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float, mode: str,
@@ -70,7 +65,7 @@ def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float
 
 
 def measure_posture(params: RobotParams, legs: LegState, normals: np.ndarray, phi: float, psi: float) -> tuple[Posture, np.ndarray]:
-    points = legs.centre - params.rw[:, None] * normals
+    points = contact_points(legs, params, normals)
     return Posture(phi, psi, float(-points[:, 2].mean()), points[:, 0].copy()), points
 
 

@@ -10,7 +10,7 @@ up to then is kept.
 from __future__ import annotations
 
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -115,7 +115,6 @@ class RunResult:
     ticks: TickLog
     error: SimulationError | None = None
     wall_time: float = 0.0
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -161,10 +160,6 @@ class Simulation:
     @classmethod
     def from_file(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> "Simulation":
         return cls(load_scenario(path, overrides))
-
-    @property
-    def model_and_data(self):
-        return self.model, self.data
 
     @property
     def time(self) -> float:

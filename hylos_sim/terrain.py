@@ -116,7 +116,3 @@ def build_terrain(cfg: tk.TerrainBase, base_dir: Path | None = None, source: str
     heights = tk.GENERATORS[type(cfg)](cfg, X, Y, rng)
     return Terrain(np.asarray(heights, dtype=np.float64), size)
 
-
-def save_heightmap(terrain: Terrain, path: Path) -> None:
-    """Write heights as .npy (metres); the file round-trips through kind 'heightmap'."""
-    np.save(Path(path), terrain.heights)

@@ -12,7 +12,6 @@ platform lying parallel to the ground with yaw 0 would have. Positive pitch is n
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -260,6 +259,3 @@ GENERATORS = {
     ObstaclesTerrain: obstacles,
 }
 
-
-def kind_fields(kind: str) -> list[str]:
-    return [f.name for f in dataclasses.fields(KINDS[kind])]

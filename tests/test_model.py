@@ -6,7 +6,7 @@ import pytest
 
 from hylos_sim.kinematics import JOINTS, LEGS
 from hylos_sim.model import build_model, joint_names, robot_params, rest_on_terrain
-from hylos_sim.terrain import Terrain, build_terrain
+from hylos_sim.terrain import build_terrain
 from hylos_sim.terrain_kinds import SlopeTerrain
 
 

@@ -1,6 +1,5 @@
 """Scenario loading: every bad input is a one-line ConfigError naming the file and the key."""
 
-from pathlib import Path
 
 import pytest
 

@@ -75,6 +75,7 @@ def test_results_table_reads_back_with_pyarrow(tmp_path, executor):
     out = tmp_path / "out"
     rows = SweepRun(spec, out).execute(executor)
     paths = write_results(rows, out, csv=True)
+    assert paths == [out / "results.parquet", out / "results.csv"]
     table = pq.read_table(out / "results.parquet")
     assert table.num_rows == 2 and (out / "results.csv").exists()
     assert table.column("run.seed").to_pylist() == [1, 2]

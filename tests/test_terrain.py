@@ -8,7 +8,7 @@ from PIL import Image
 from hylos_sim import terrain_kinds as tk
 from hylos_sim.errors import ConfigError
 from hylos_sim.kinematics import ground_angles
-from hylos_sim.terrain import Terrain, build_terrain
+from hylos_sim.terrain import build_terrain
 
 
 def _cfg(data):
