@@ -50,7 +50,9 @@ def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float
     The plane is oriented by the platform's own +z, not by the inclinometer, which reads nothing
     useful while the robot is in the air.
     ``per_wheel``: each wheel's measured ground force with its rolling component (traction, which
-    the drive torque balances) removed; lateral friction still tilts it on side slopes.
+    the drive torque balances) removed. This is the force's direction, not the normal: where
+    static friction holds the robot on a slope the force balances gravity and points up (measured
+    13-15 deg from the normal on a 15 deg side slope, tests/test_options.py).
     """
     n = average_plane_normal(legs.centre, np.array([0.0, 0.0, 1.0]))  # legs hang below: +z of R is up
     normals = np.tile(n, (4, 1))
