@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 from .config import parse_override, read_toml
-from .errors import ConfigError, HylosError, SimulationError
-from .metrics import METRICS, check_bounds, compute_series
+from .errors import ConfigError, HylosError
+from .metrics import METRICS, check_bounds
 
 PROGRESS_EVERY = 2.0  # s of wall time between progress lines
 
@@ -77,22 +77,26 @@ def cmd_run(args) -> int:
     print(f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.name or sc.terrain.kind}', "
           f"posture control {'on' if sc.controller.posture else 'off'}", file=sys.stderr)
     state = {"start": time.perf_counter(), "last": time.perf_counter()}
+
+    def on_tick(s):
+        if recorder is not None:
+            recorder.update()
+        if not args.quiet:
+            _progress(s, state)
+
     error, code, status = None, 0, "complete"
     try:
-        while sim.step_control():
-            if recorder is not None:
-                recorder.update()
-            if not args.quiet:
-                _progress(sim, state)
-    except SimulationError as exc:
-        error, code, status = exc, exc.exit_code, f"stopped: {exc}"
+        result = sim.run(on_tick)
+        if result.error is not None:
+            error, code, status = result.error, result.error.exit_code, f"stopped: {result.error}"
     except KeyboardInterrupt:
+        result = sim.result()
         error, code, status = f"interrupted at t = {sim.time:.2f} s", 130, f"interrupted at t = {sim.time:.3f} s"
     wall = time.perf_counter() - state["start"]
     written = recorder.close(status) if recorder is not None else None
-    metrics, series = compute_series(sim)
+    metrics = result.metrics
     b = sc.bounds
-    failures = check_bounds(metrics, series, b.max, b.min)
+    failures = check_bounds(metrics, result.series, b.max, b.min)
     print(f"\n{sc.name}: {metrics['sim_time_s']:.1f} s simulated in {wall:.1f} s ({metrics['sim_time_s'] / max(wall, 1e-9):.0f}x real time)")
     print(format_metrics(metrics, failures))
     if failures:

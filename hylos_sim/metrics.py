@@ -185,10 +185,6 @@ def margins_at(sim: "Simulation", rows: np.ndarray) -> np.ndarray:
     return force_angle_margins(ground, log.com[rows], force).min(axis=-1)
 
 
-def compute_metrics(sim: "Simulation") -> dict[str, float]:
-    return compute_series(sim)[0]
-
-
 @dataclass
 class BoundFailure:
     name: str

@@ -111,6 +111,7 @@ class TickLog:
 class RunResult:
     scenario: Scenario
     metrics: dict[str, float]
+    series: dict  # metric name -> metrics.Series after the settle time, for locating broken bounds
     truth: TruthLog
     ticks: TickLog
     error: SimulationError | None = None
@@ -216,7 +217,11 @@ class Simulation:
             raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)
 
     def run(self, on_tick: Callable[["Simulation"], None] | None = None) -> RunResult:
-        """Run to the end (or to the first SimulationError); returns the logs and the metrics."""
+        """Run to the end (or to the first SimulationError); returns the logs and the metrics.
+
+        ``on_tick(sim)`` is called after every control tick (recording, progress). A
+        KeyboardInterrupt propagates; ``result()`` then gives what was run so far.
+        """
         start = _time.perf_counter()
         error = None
         try:
@@ -229,5 +234,5 @@ class Simulation:
         return self.result(error, wall)
 
     def result(self, error: SimulationError | None = None, wall: float = 0.0) -> RunResult:
-        mets = metrics_mod.compute_metrics(self)
-        return RunResult(self.scenario, mets, self.truth, self.ticks, error, wall)
+        mets, series = metrics_mod.compute_series(self)
+        return RunResult(self.scenario, mets, series, self.truth, self.ticks, error, wall)

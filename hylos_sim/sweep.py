@@ -162,7 +162,7 @@ def run_id(overrides: dict) -> str:
 
 def run_one(scenario: str, overrides: dict, rrd_dir: str | None = None) -> dict:
     """One run of a sweep, in a worker: never raises; an error is recorded with the run."""
-    from .metrics import check_bounds, compute_series
+    from .metrics import check_bounds
     from .simulation import Simulation
 
     t0 = time.perf_counter()
@@ -174,19 +174,18 @@ def run_one(scenario: str, overrides: dict, rrd_dir: str | None = None) -> dict:
             from .recording import Recorder
 
             recorder = Recorder(sim, Path(rrd_dir) / f"{row['run_id']}.rrd")
+        result = None
         try:
-            while sim.step_control():
-                if recorder:
-                    recorder.update()
-        except HylosError as exc:
-            row["error"] = str(exc)
+            result = sim.run(on_tick=(lambda s: recorder.update()) if recorder else None)
         finally:
             if recorder:
-                recorder.close("complete" if row["error"] is None else f"stopped: {row['error']}")
-        metrics, series = compute_series(sim)
+                ok = result is not None and result.ok
+                recorder.close("complete" if ok else f"stopped: {result.error if result else 'an exception'}")
+        if result.error is not None:
+            row["error"] = str(result.error)
         b = sim.scenario.bounds
-        row["metrics"] = {k: (v if math.isfinite(v) else None) for k, v in metrics.items()}
-        row["failures"] = [str(f) for f in check_bounds(metrics, series, b.max, b.min)]
+        row["metrics"] = {k: (v if math.isfinite(v) else None) for k, v in result.metrics.items()}
+        row["failures"] = [str(f) for f in check_bounds(result.metrics, result.series, b.max, b.min)]
     except Exception as exc:  # a crashing run is data, not the end of the sweep
         row["error"] = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, HylosError):
