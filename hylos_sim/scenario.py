@@ -204,6 +204,8 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
     named = named.get("terrain", named)
     if "name" in named:
         raise ConfigError(str(path), "name", "a terrain definition cannot name another one")
+    if isinstance(named.get("file"), str) and not Path(named["file"]).is_absolute():
+        named["file"] = str((path.parent / named["file"]).resolve())  # relative to the definition
     return {**named, **data}
 
 

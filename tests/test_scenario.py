@@ -129,3 +129,14 @@ def test_waypoints_need_a_heading(tmp_path):
     with pytest.raises(ConfigError) as err:
         load_scenario(p)
     assert err.value.key == "path.points[0]" and "yaw_deg" in str(err.value)
+
+
+def test_a_named_heightmap_resolves_its_file_beside_the_definition(tmp_path):
+    """terrains/hill.toml says file = "hill.npy": found in terrains/, from a scenario anywhere."""
+    from hylos_sim.scenario import TERRAIN_DIR
+
+    p = write(tmp_path, MINIMAL.replace('kind = "flat"\nsize = [6.0, 4.0]\ncell = 0.1', 'name = "hill"'))
+    sc = load_scenario(p)
+    assert sc.terrain.kind == "heightmap" and Path(sc.terrain.file) == (TERRAIN_DIR / "hill.npy").resolve()
+    sim = Simulation(sc)
+    assert sim.terrain.height(0.5, 0.4) == pytest.approx(0.25, abs=0.01)  # the hill's top
