@@ -1,6 +1,8 @@
 """Scenario loading: every bad input is a one-line ConfigError naming the file and the key."""
 
 
+from pathlib import Path
+
 import pytest
 
 from hylos_sim.config import apply_overrides, parse_override
