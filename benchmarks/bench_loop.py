@@ -101,7 +101,7 @@ def main() -> None:
 
     print("\nthe controller's compute per tick against its budget (one control period):")
     ctrl = loop.controller
-    meas = loop.sensors.read(loop.model, loop.data, loop.idx)
+    meas = loop.sensors.read(loop.data, loop.idx)
     per = []
     for _ in range(2000):
         t0 = time.perf_counter()

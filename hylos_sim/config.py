@@ -7,6 +7,7 @@ out-of-range values raise :class:`ConfigError` naming the file and the dotted ke
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 import types
@@ -156,7 +157,7 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 def apply_overrides(data: dict, overrides: dict[str, Any], source: str) -> dict:
     """Set dotted keys into a nested dict (a copy); tables on the way are created."""
-    out = _deepcopy(data)
+    out = copy.deepcopy(data)
     for dotted, value in overrides.items():
         parts = dotted.split(".")
         node = out
@@ -167,14 +168,6 @@ def apply_overrides(data: dict, overrides: dict[str, Any], source: str) -> dict:
             node = nxt
         node[parts[-1]] = value
     return out
-
-
-def _deepcopy(d):
-    if isinstance(d, dict):
-        return {k: _deepcopy(v) for k, v in d.items()}
-    if isinstance(d, list):
-        return [_deepcopy(v) for v in d]
-    return d
 
 
 def to_dict(obj) -> dict:

@@ -115,8 +115,10 @@ class PaperController:
 
         With wheel force sensors: the overloaded diagonal retracts and the other extends, in
         proportion to the diagonal load imbalance (``load_gain``, m/s per unit imbalance): the
-        paper's future work, valid on twisted ground too. Without: each contact is pulled back
-        onto the average plane (``contact_gain``), right on planar ground, wrong on twisted.
+        paper's future work, meant for twisted ground too, but on this rigid model the load flips
+        between diagonals within a millimetre and it limit-cycles (README). Without: each contact
+        is pulled back onto the average plane (``contact_gain``), right on planar ground, wrong on
+        twisted. Both are off by default.
         """
         cfg = self.cfg
         rate = np.zeros(4)

@@ -114,8 +114,6 @@ def rms_or_nan(a) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
 
 
-_max, _rms = max_or_nan, rms_or_nan
-
 
 def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Series]]:
     tr = traces(sim)
@@ -128,31 +126,31 @@ def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Serie
     s: dict[str, Series] = {}
 
     pitch, roll = np.degrees(np.abs(tr["pitch"][after])), np.degrees(np.abs(tr["roll"][after]))
-    m["pitch_error_max_deg"], m["pitch_error_rms_deg"] = _max(pitch), _rms(pitch)
-    m["roll_error_max_deg"], m["roll_error_rms_deg"] = _max(roll), _rms(roll)
+    m["pitch_error_max_deg"], m["pitch_error_rms_deg"] = max_or_nan(pitch), rms_or_nan(pitch)
+    m["roll_error_max_deg"], m["roll_error_rms_deg"] = max_or_nan(roll), rms_or_nan(roll)
     s["pitch_error_max_deg"], s["roll_error_max_deg"] = Series(ta, pitch), Series(ta, roll)
     s["pitch_error_rms_deg"], s["roll_error_rms_deg"] = Series(ta, pitch), Series(ta, roll)
     gp, gr = np.degrees(np.abs(tr["ground_pitch"][after])), np.degrees(np.abs(tr["ground_roll"][after]))
-    m["ground_pitch_max_deg"], m["ground_roll_max_deg"] = _max(gp), _max(gr)
+    m["ground_pitch_max_deg"], m["ground_roll_max_deg"] = max_or_nan(gp), max_or_nan(gr)
     steepest = max(m["ground_pitch_max_deg"], m["ground_roll_max_deg"])
     tilt = max(m["pitch_error_max_deg"], m["roll_error_max_deg"])
     m["tilt_ratio"] = tilt / steepest if steepest > 0.5 else (0.0 if np.isfinite(steepest) else float("nan"))
 
     path = sim.path
     xt = path.cross_track(tr["x"][after], tr["y"][after]) if after.any() else np.zeros(0)
-    m["cross_track_max_m"], m["cross_track_rms_m"] = _max(xt), _rms(xt)
+    m["cross_track_max_m"], m["cross_track_rms_m"] = max_or_nan(xt), rms_or_nan(xt)
     s["cross_track_max_m"] = s["cross_track_rms_m"] = Series(ta, xt)
     theta_d = np.interp(ta, path.t, path.theta)
     head = np.degrees(np.abs(wrap_angle(theta_d - tr["yaw"][after])))
-    m["heading_error_max_deg"] = _max(head)
+    m["heading_error_max_deg"] = max_or_nan(head)
     s["heading_error_max_deg"] = Series(ta, head)
     m["final_distance_m"] = float(np.hypot(tr["x"][-1] - path.x[-1], tr["y"][-1] - path.y[-1]))
     m["distance_m"] = float(np.sum(np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))))
 
     slip = log.slip()[after]
     contact = np.isfinite(slip)
-    m["slip_max_mps"] = _max(slip[contact])
-    m["slip_rms_mps"] = _rms(slip[contact])
+    m["slip_max_mps"] = max_or_nan(slip[contact])
+    m["slip_rms_mps"] = rms_or_nan(slip[contact])
     s["slip_max_mps"] = Series(ta, np.nanmax(np.where(contact, slip, 0.0), axis=1) if len(ta) else np.zeros(0))
     fn = log.normal_force()[after]
     m["normal_force_min_n"] = float(np.min(fn)) if len(fn) else float("nan")

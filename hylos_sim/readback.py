@@ -18,8 +18,7 @@ import numpy as np
 
 from .errors import HylosError
 from .files import atomic_path, pyplot
-from .metrics import max_or_nan as _max
-from .metrics import rms_or_nan as _rms
+from .metrics import max_or_nan, rms_or_nan
 
 INSPECT_METRICS = ("pitch_error_max_deg", "pitch_error_rms_deg", "roll_error_max_deg", "roll_error_rms_deg",
                    "cross_track_max_m", "cross_track_rms_m", "heading_error_max_deg", "slip_max_mps", "slip_rms_mps")
@@ -132,16 +131,16 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
     for angle in ("pitch", "roll"):
         t, v = rec.series(f"/posture/{angle}/true")
         err = np.abs(v[t >= settle_ns])
-        out[f"{angle}_error_max_deg"], out[f"{angle}_error_rms_deg"] = _max(err), _rms(err)
+        out[f"{angle}_error_max_deg"], out[f"{angle}_error_rms_deg"] = max_or_nan(err), rms_or_nan(err)
     t, v = rec.series("/tracking/cross_track")
     v = v[t >= settle_ns]
-    out["cross_track_max_m"], out["cross_track_rms_m"] = _max(v), _rms(v)
+    out["cross_track_max_m"], out["cross_track_rms_m"] = max_or_nan(v), rms_or_nan(v)
     t, v = rec.series("/tracking/heading_error")
-    out["heading_error_max_deg"] = _max(np.abs(v[t >= settle_ns]))
+    out["heading_error_max_deg"] = max_or_nan(np.abs(v[t >= settle_ns]))
     t, v = rec.series("/contacts/slip")
     v = v[t >= settle_ns]
     v = v[np.isfinite(v)]
-    out["slip_max_mps"], out["slip_rms_mps"] = _max(v), _rms(v)
+    out["slip_max_mps"], out["slip_rms_mps"] = max_or_nan(v), rms_or_nan(v)
     return {k: out[k] for k in INSPECT_METRICS}
 
 

@@ -66,6 +66,11 @@ class RunConfig:
         return compute_n_steps(1.0 / self.sample_rate, self.physics_dt)
 
     @property
+    def samples_per_control(self) -> int:
+        """Ground-truth samples per control tick: tick k reads the state of truth row k times this."""
+        return self.steps_per_control // self.steps_per_sample
+
+    @property
     def latency_steps(self) -> int:
         return int(round(self.latency / self.physics_dt))
 

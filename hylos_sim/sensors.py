@@ -148,7 +148,7 @@ class ForceSensors:
         self.rng = rng
         self.adr = np.array([m.sensor(f"{leg}_contact").adr[0] for leg in LEGS])[:, None] + np.arange(1, 4)
 
-    def read(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> np.ndarray:
+    def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         R = d.xmat[idx.platform].reshape(3, 3)
         f = -d.sensordata[self.adr] @ R  # world -> platform frame: R^T f
         return f + self.cfg.noise * self.rng.standard_normal(f.shape)
@@ -166,9 +166,9 @@ class SensorSuite:
     def sample(self, d: mujoco.MjData, idx: Indices) -> None:
         self.inclinometer.sample(d, idx)
 
-    def read(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices) -> Measurement:
+    def read(self, d: mujoco.MjData, idx: Indices) -> Measurement:
         phi, psi = self.inclinometer.read(d, idx)
         q = self.encoders.read(d, idx)
         x, y, theta = self.localisation.read(d, idx)
-        forces = self.force.read(m, d, idx) if self.force is not None else None
+        forces = self.force.read(d, idx) if self.force is not None else None
         return Measurement(float(d.time), phi, psi, q[:, 0], q[:, 1], q[:, 2], x, y, theta, forces)

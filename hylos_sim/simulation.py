@@ -147,11 +147,10 @@ class Simulation:
         self.controller = PaperController(self.params, sc.controller, self.path, 1.0 / run.control_rate)
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
-        self.truth = TruthLog(self.model, self.idx, self.n_ticks * (run.steps_per_control // run.steps_per_sample) + 2)
+        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control + 2)
         self.ticks = TickLog(self.n_ticks)
         self._sampler = TruthSampler(self.model, self.idx, self.truth)
         self._schedule = self._make_schedule(run.steps_per_control, run.steps_per_sample, run.latency_steps)
-        self._pending: np.ndarray | None = None
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
         self._warning_index = np.array([int(w) for w in WARNINGS])
         self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
@@ -168,11 +167,11 @@ class Simulation:
 
     @staticmethod
     def _make_schedule(n_ctrl: int, n_sample: int, n_latency: int) -> list[tuple[int, bool, bool]]:
-        """Chunks of one control period: (physics steps, sample after?, apply targets after?)."""
+        """Chunks of one control period: (physics steps, then apply the targets?, then sample?)."""
         marks = sorted(set(range(n_sample, n_ctrl + 1, n_sample)) | {n_latency})
         out, prev = [], 0
         for k in marks:
-            out.append((k - prev, k % n_sample == 0 and k > 0, k == n_latency))
+            out.append((k - prev, k == n_latency, k % n_sample == 0 and k > 0))
             prev = k
         return out
 
@@ -184,16 +183,14 @@ class Simulation:
         if self.tick >= self.n_ticks:
             return False
         m, d = self.model, self.data
-        meas = self.sensors.read(m, d, self.idx)
+        meas = self.sensors.read(d, self.idx)
         out = self.controller.step(meas)
         self.ticks.append(meas, out)
         targets = out.targets.ravel()
-        for nstep, sample, apply in self._schedule:
-            if apply and nstep == 0:
-                self._apply(targets)
+        for nstep, apply, sample in self._schedule:
             if nstep:
                 mujoco.mj_step(m, d, nstep=nstep)
-            if apply and nstep:
+            if apply:  # after run.latency: at once when it is zero
                 self._apply(targets)
             if sample:
                 self._sampler.sample(d)

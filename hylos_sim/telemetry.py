@@ -200,8 +200,7 @@ class Telemetry:
         self._scalars("/controller/saturation", tc, np.asarray(ticks.scale[a:b]))
         # true force-angle margin at the control ticks
         log = sim.truth
-        rows = np.searchsorted(time_ns(log.time[: log.n]), time_ns(t))
-        rows = np.minimum(rows, log.n - 1)
+        rows = np.minimum(np.arange(a, b) * sim.scenario.run.samples_per_control, log.n - 1)
         self._scalars("/stability/margin", tc, margins_at(sim, rows))
         if self.scene:
             R = log.xmat[rows]

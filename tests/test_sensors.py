@@ -75,7 +75,7 @@ def test_sensor_noise_is_seeded(scenario_file):
     reads = []
     for seed in (1, 1, 2):
         sim = Simulation.from_file(scenario_file, {**over, "run.seed": seed})
-        m = sim.sensors.read(sim.model, sim.data, sim.idx)
+        m = sim.sensors.read(sim.data, sim.idx)
         reads.append((m.x, m.y, m.phi, m.psi))
     assert reads[0] == reads[1] and reads[0] != reads[2]
 
@@ -94,5 +94,5 @@ def test_force_sensors_carry_the_robot_weight(scenario_file):
     sim = Simulation.from_file(scenario_file, {"sensors.force.enabled": True, "sensors.force.noise": 0.0})
     for _ in range(10):
         sim.step_control()
-    f = sim.sensors.force.read(sim.model, sim.data, sim.idx)
+    f = sim.sensors.force.read(sim.data, sim.idx)
     assert f.sum(axis=0)[2] == pytest.approx(sim.params.total_mass * 9.81, rel=0.05)

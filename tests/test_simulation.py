@@ -61,8 +61,9 @@ def test_robot_starts_resting_on_the_terrain_wherever_its_height():
 
 def test_control_latency_delays_the_targets():
     sim = Simulation.from_file(FLAT, {"run.latency": 0.03, "run.duration": 2.0})
-    assert sim._schedule[0] == (10, True, False) and (0, False, True) not in sim._schedule
-    assert any(apply for _, _, apply in sim._schedule)
+    assert sim._schedule[0] == (10, False, True) and (0, True, False) not in sim._schedule
+    assert [k for k, (_, apply, _) in enumerate(sim._schedule) if apply] == [2]  # after 30 of 100 steps
+    assert sum(n for n, _, _ in sim._schedule[:3]) == 30
     assert sim.run().ok
 
 

@@ -62,7 +62,7 @@ def test_force_sensors_read_the_same_force_in_the_platform_frame(moving_sim):
 
     sensor = ForceSensors(sim.model, type(over_noise)(enabled=True, noise=0.0), np.random.default_rng(0))
     R = sim.data.xmat[sim.idx.platform].reshape(3, 3)
-    np.testing.assert_allclose(R @ sensor.read(sim.model, sim.data, sim.idx).T, sim.truth.contact_force()[-1].T, atol=1e-9)
+    np.testing.assert_allclose(R @ sensor.read(sim.data, sim.idx).T, sim.truth.contact_force()[-1].T, atol=1e-9)
 
 
 def test_a_contact_without_force_is_not_a_contact():
