@@ -163,7 +163,7 @@ def compute_series(sim: "Simulation") -> tuple[dict[str, float], dict[str, Serie
     m["stability_margin_min"] = float(np.min(margin)) if len(margin) else float("nan")
     s["stability_margin_min"] = Series(margin_t, margin)
     m["energy_j"] = float(np.sum(log.power()) * dt)
-    m["sim_time_s"] = float(t[-1]) if len(t) else 0.0
+    m["sim_time_s"] = float(sim.time)
     return m, s
 
 

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from .kinematics import JOINTS, LEGS, RobotParams, attitude, leg_kinematics
+from .sampling import add_probes
 from .terrain import Terrain
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -24,8 +25,10 @@ def joint_names() -> list[str]:
     return [f"{leg}_{j}" for leg in LEGS for j in JOINTS]
 
 
-def build_model(terrain: Terrain | None, physics_dt: float) -> mujoco.MjModel:
-    """Compile the robot on ``terrain`` (None: the flat floor of scene.xml)."""
+def build_model(terrain: Terrain | None, physics_dt: float, sample_steps: int = 10,
+                samples_per_tick: int = 10) -> mujoco.MjModel:
+    """Compile the robot on ``terrain`` (None: the flat floor of scene.xml), with the simulator's
+    probes sampled every ``sample_steps`` physics steps, ``samples_per_tick`` kept (:mod:`.sampling`)."""
     if terrain is None:
         spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     else:
@@ -33,6 +36,7 @@ def build_model(terrain: Terrain | None, physics_dt: float) -> mujoco.MjModel:
         terrain.add_to_spec(spec)
         spec.worldbody.add_light(pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     spec.option.timestep = physics_dt
+    add_probes(spec, sample_steps * physics_dt, samples_per_tick)
     return spec.compile()
 
 
@@ -101,8 +105,9 @@ class Indices:
         self.gyro = int(m.sensor("imu_gyro").adr[0])
         self.platform = int(m.body("platform").id)
         self.imu_site = int(m.site("imu").id)
-        if m.site_bodyid[self.imu_site] != self.platform or not np.allclose(m.site_pos[self.imu_site], 0.0):
-            raise ValueError("the imu site must sit at the platform body's origin (G)")
+        if (m.site_bodyid[self.imu_site] != self.platform or not np.allclose(m.site_pos[self.imu_site], 0.0)
+                or not np.allclose(m.site_quat[self.imu_site], [1, 0, 0, 0])):
+            raise ValueError("the imu site must sit at the platform body's origin (G), aligned with it")
         self.wheel_bodies = np.array([m.body(f"{leg}_wheel").id for leg in LEGS])
         self.wheel_geoms = np.array([m.geom(f"{leg}_wheel_collision").id for leg in LEGS])
         self.root_qpos = int(m.joint("root").qposadr[0])

@@ -63,38 +63,54 @@ class Inclinometer:
     integrating ADC gives it: the mean of (a - g) over the period is (v1 - v0) / dt - g, so
     contact chatter above the sample rate is not aliased into the band. A first-order low-pass
     with cut-off ``cutoff_hz`` follows; noise and bias are added at read-out.
+
+    The samples between two reads come from the simulator's probes (:meth:`feed`); the sample
+    at the instant of a read is taken then, from the state.
     """
 
     def __init__(self, cfg, sample_dt: float, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
         self.sample_dt = sample_dt
-        self.gain = 1.0 - np.exp(-2 * np.pi * cfg.cutoff_hz * sample_dt)  # first-order low-pass
+        self.keep = np.exp(-2 * np.pi * cfg.cutoff_hz * sample_dt)  # first-order low-pass: y += (1 - keep)(f - y)
         self.filtered: np.ndarray | None = None
         self._v_prev: np.ndarray | None = None
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self._g = np.array([0.0, 0.0, GRAVITY])
 
-    def sample(self, d: mujoco.MjData, idx: Indices) -> None:
-        """Feed one averaged accelerometer sample (called every sample period)."""
-        if self.cfg.mode == "ideal":
-            return
-        R = d.site_xmat[idx.imu_site].reshape(3, 3)
-        # the imu site is at the platform's origin (checked in Indices): the free joint's linear
-        # velocity, world frame, is the site's
-        v = d.qvel[idx.root_qvel: idx.root_qvel + 3].copy()
+    def feed(self, v: np.ndarray, R: np.ndarray) -> None:
+        """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
+        frame, and orientation (k, 3, 3) at each sample instant."""
+        if self.cfg.mode != "ideal":
+            self._pending = (v, R)
+
+    def _update(self, v: np.ndarray, R: np.ndarray) -> None:
+        """Run the filter over k samples at once: y_k = keep^k y_0 + sum_j (1 - keep) keep^(k-1-j) f_j."""
         if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
-            self.filtered = R.T @ self._g
-        else:
-            f = ((v - self._v_prev) * (1.0 / self.sample_dt) + self._g) @ R
-            self.filtered += self.gain * (f - self.filtered)
-        self._v_prev = v
+            self.filtered = R[0].T @ self._g
+            self._v_prev = v[0]
+            v, R = v[1:], R[1:]
+            if not len(v):
+                return
+        dv = np.diff(v, axis=0, prepend=self._v_prev[None]) * (1.0 / self.sample_dt) + self._g
+        f = np.einsum("kj,kji->ki", dv, R)  # R^T (a - g): the specific force in the site frame
+        k = len(v)
+        w = (1.0 - self.keep) * self.keep ** np.arange(k - 1, -1, -1)
+        self.filtered = self.keep**k * self.filtered + w @ f
+        self._v_prev = v[-1]
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float]:
         if self.cfg.mode == "ideal":
             _, psi, phi = true_attitude(d, idx)
         else:
-            if self.filtered is None:
-                self.sample(d, idx)
+            # the imu site is at the platform's origin (checked in Indices): the free joint's linear
+            # velocity, world frame, is the site's
+            v_now = d.qvel[idx.root_qvel: idx.root_qvel + 3][None]
+            R_now = d.site_xmat[idx.imu_site].reshape(1, 3, 3)
+            if self._pending is not None:
+                v_now, R_now = np.concatenate([self._pending[0], v_now]), np.concatenate([self._pending[1], R_now])
+                self._pending = None
+            self._update(v_now, R_now)
             phi, psi = tilt_from_specific_force(self.filtered)
         bias = np.radians(self.cfg.bias_deg)
         noise = np.radians(self.cfg.noise_deg) * self.rng.standard_normal(2)
@@ -163,8 +179,9 @@ class SensorSuite:
         self.localisation = Localisation(cfg.localisation, rng)
         self.force = ForceSensors(m, cfg.force, rng) if cfg.force.enabled else None
 
-    def sample(self, d: mujoco.MjData, idx: Indices) -> None:
-        self.inclinometer.sample(d, idx)
+    def feed(self, v: np.ndarray, R: np.ndarray) -> None:
+        """Accelerometer samples taken since the last read (see :meth:`Inclinometer.feed`)."""
+        self.inclinometer.feed(v, R)
 
     def read(self, d: mujoco.MjData, idx: Indices) -> Measurement:
         phi, psi = self.inclinometer.read(d, idx)

@@ -47,11 +47,13 @@ def _terrain_and_model(sc: Scenario):
     if getattr(sc.terrain, "file", ""):  # a heightmap: its file may change between runs
         f = Path(sc.terrain.file) if Path(sc.terrain.file).is_absolute() else sc.base_dir / sc.terrain.file
         stamp = [f.stat().st_size, f.stat().st_mtime_ns] if f.is_file() else None
-    key = json.dumps([to_dict(sc.terrain), str(sc.base_dir), sc.run.physics_dt, stamp], sort_keys=True)
+    run = sc.run
+    key = json.dumps([to_dict(sc.terrain), str(sc.base_dir), run.physics_dt, run.steps_per_sample, run.samples_per_control,
+                      stamp], sort_keys=True)
     hit = _MODEL_CACHE.get(key)
     if hit is None:
         terrain = build_terrain(sc.terrain, sc.base_dir, sc.source)
-        hit = (terrain, build_model(terrain, sc.run.physics_dt))
+        hit = (terrain, build_model(terrain, run.physics_dt, run.steps_per_sample, run.samples_per_control))
         if len(_MODEL_CACHE) >= MODEL_CACHE_SIZE:
             _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
         _MODEL_CACHE[key] = hit
@@ -147,15 +149,13 @@ class Simulation:
         self.controller = PaperController(self.params, sc.controller, self.path, 1.0 / run.control_rate)
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
-        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control + 2)
+        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control)
         self.ticks = TickLog(self.n_ticks)
-        self._sampler = TruthSampler(self.model, self.idx, self.truth)
-        self._schedule = self._make_schedule(run.steps_per_control, run.steps_per_sample, run.latency_steps)
+        self._sampler = TruthSampler(self.model, self.data, self.idx, self.truth)
+        self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
         self._warning_index = np.array([int(w) for w in WARNINGS])
         self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
-        self._sampler.sample(self.data)
-        self.sensors.sample(self.data, self.idx)
 
     @classmethod
     def from_file(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> "Simulation":
@@ -165,36 +165,34 @@ class Simulation:
     def time(self) -> float:
         return float(self.data.time)
 
-    @staticmethod
-    def _make_schedule(n_ctrl: int, n_sample: int, n_latency: int) -> list[tuple[int, bool, bool]]:
-        """Chunks of one control period: (physics steps, then apply the targets?, then sample?)."""
-        marks = sorted(set(range(n_sample, n_ctrl + 1, n_sample)) | {n_latency})
-        out, prev = [], 0
-        for k in marks:
-            out.append((k - prev, k == n_latency, k % n_sample == 0 and k > 0))
-            prev = k
-        return out
-
     def _apply(self, targets: np.ndarray) -> None:
         self.data.ctrl[self.idx.ctrl] = targets
 
     def step_control(self) -> bool:
-        """Advance one control period; False once the scenario's duration is over."""
+        """Advance one control period; False once the scenario's duration is over.
+
+        The sensors are read and the targets computed at the tick's start; they act after
+        ``run.latency`` (at once when it is zero). MuJoCo samples the probes while it steps
+        (:mod:`.sampling`); the tick's samples go to the truth log and the inclinometer after.
+        """
         if self.tick >= self.n_ticks:
             return False
         m, d = self.model, self.data
+        start = d.time
         meas = self.sensors.read(d, self.idx)
         out = self.controller.step(meas)
         self.ticks.append(meas, out)
-        targets = out.targets.ravel()
-        for nstep, apply, sample in self._schedule:
-            if nstep:
-                mujoco.mj_step(m, d, nstep=nstep)
-            if apply:  # after run.latency: at once when it is zero
-                self._apply(targets)
-            if sample:
-                self._sampler.sample(d)
-                self.sensors.sample(d, self.idx)
+        before, after = self._steps
+        if before:
+            mujoco.mj_step(m, d, nstep=before)
+        self._apply(out.targets.ravel())
+        mujoco.mj_step(m, d, nstep=after)
+        rows = self._sampler.read_tick(d)
+        log = self.truth
+        if abs(log.time[rows.start] - start) > 0.25 * m.opt.timestep:
+            raise SimulationError(f"probe samples off the sample grid: first at {log.time[rows.start]:.6f} s, tick at {start:.6f} s", start)
+        first = rows.start + 1  # the tick's first sample is the state the sensors were read at
+        self.sensors.feed(log.qvel[first: rows.stop, self.idx.root_qvel: self.idx.root_qvel + 3], log.xmat[first: rows.stop])
         self.tick += 1
         self._check()
         return self.tick < self.n_ticks

@@ -1,8 +1,9 @@
 """Ground truth sampled from the simulator at ``run.sample_rate``, for metrics and telemetry.
 
-Sampling copies raw state into preallocated arrays (about ten array copies, no loop over
-contacts: the model's ``<leg>_contact`` sensors give each wheel's net contact force and point);
-derived quantities (normal force, slip, power) are computed vectorised afterwards.
+The samples come from the model's probes (:mod:`hylos_sim.sampling`), which MuJoCo records on the
+sample grid while it steps; once per control tick they are copied into preallocated arrays
+(about ten slice copies, no loop over contacts or samples). Derived quantities (normal force,
+slip, power) are computed vectorised afterwards.
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ import mujoco
 import numpy as np
 
 from .kinematics import LEGS, cross
-from .model import Indices
+from .model import Indices, joint_names
+from .sampling import ProbeReader
 
 N_LEGS = 4
 CONTACT_FOUND_EPS = 0.5  # the sensor's 'found' count: at least one contact
@@ -21,7 +23,7 @@ MIN_FORCE = 1e-6  # N: below this a found contact carries no load
 class TruthLog:
     """Preallocated ground-truth arrays; ``n`` rows filled so far."""
 
-    FIELDS = ("time", "qpos", "qvel", "xmat", "wheel_pos", "wheel_cvel", "com", "contact", "act_force")
+    FIELDS = ("time", "qpos", "qvel", "xmat", "wheel_pos", "wheel_vel", "wheel_angvel", "com", "contact", "act_force")
 
     def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int):
         """Arrays for ``capacity`` samples, written once so that their memory is resident from the
@@ -35,7 +37,8 @@ class TruthLog:
         self.qvel = z(m.nv)
         self.xmat = z(3, 3)  # platform orientation
         self.wheel_pos = z(N_LEGS, 3)  # wheel centres, world
-        self.wheel_cvel = z(N_LEGS, 6)  # (rot, lin) about the robot's COM, world
+        self.wheel_vel = z(N_LEGS, 3)  # linear velocity of the wheel centres, world
+        self.wheel_angvel = z(N_LEGS, 3)  # angular velocity of the wheels, world
         self.com = z(3)  # whole robot centre of mass, world
         self.contact = z(N_LEGS, 7)  # contact sensors: found, force on ground, point
         self.act_force = z(len(idx.ctrl))
@@ -87,9 +90,8 @@ class TruthLog:
     def slip(self, rows=None) -> np.ndarray:
         """Speed (m/s) of each wheel's material point at its contact; NaN off the ground."""
         rows = self._rows(rows)
-        cv = self.wheel_cvel[rows]
-        r = self.contact[rows, :, 4:7] - self.com[rows][:, None, :]
-        v = cv[..., 3:] + cross(cv[..., :3], r)
+        r = self.contact[rows, :, 4:7] - self.wheel_pos[rows]
+        v = self.wheel_vel[rows] + cross(self.wheel_angvel[rows], r)
         return np.where(self.in_contact(rows), np.linalg.norm(v, axis=-1), np.nan)
 
     def power(self, rows=None) -> np.ndarray:
@@ -99,25 +101,45 @@ class TruthLog:
 
 
 class TruthSampler:
-    def __init__(self, m: mujoco.MjModel, idx: Indices, log: TruthLog):
-        self.idx, self.log = idx, log
-        adr = [m.sensor(f"{leg}_contact").adr[0] for leg in LEGS]
-        if any(m.sensor(f"{leg}_contact").dim[0] != 7 for leg in LEGS):
-            raise ValueError("the <leg>_contact sensors must give data='found force pos'")
-        self.contact_adr = np.array(adr)[:, None] + np.arange(7)
+    """Copies each tick's probe samples into the log; the first sample is the state at ``d.time``."""
 
-    def sample(self, d: mujoco.MjData) -> None:
-        log, idx = self.log, self.idx
-        if log.n == log.capacity:
+    def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices, log: TruthLog):
+        self.idx, self.log = idx, log
+        self.reader = ProbeReader(m)
+        self.reader.start(m, d)
+        c = self.reader.columns
+        def leg(part):  # block columns of one probe per leg, leg after leg
+            return np.r_[tuple(c[f"{lg}_{part}"] for lg in LEGS)]
+
+        def joints(part):  # block columns of one scalar probe per joint, in actuator order
+            return np.array([c[f"{n}_{part}"].start for n in joint_names()])
+
+        r = idx.root_qpos
+        self.qpos = [(slice(r, r + 3), c["platform_pos"]), (slice(r + 3, r + 7), c["platform_quat"]), (idx.qpos, joints("pos"))]
+        v = idx.root_qvel
+        self.qvel = [(slice(v, v + 3), c["platform_vel"]), (slice(v + 3, v + 6), c["platform_gyro"]), (idx.qvel, joints("vel"))]
+        self.axes = np.r_[c["platform_xaxis"], c["platform_yaxis"], c["platform_zaxis"]]
+        self.wheel = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
+        self.com = c["com"]
+        self.force = joints("force")
+
+    def read_tick(self, d: mujoco.MjData) -> slice:
+        """Append the samples of the tick just stepped; returns the rows they went to."""
+        times, val = self.reader.read(d)
+        log, n = self.log, len(times)
+        while log.n + n > log.capacity:
             log.grow()
-        k = log.n
-        log.time[k] = d.time
-        log.qpos[k] = d.qpos
-        log.qvel[k] = d.qvel
-        log.xmat[k] = d.xmat[idx.platform].reshape(3, 3)
-        log.wheel_pos[k] = d.xpos[idx.wheel_bodies]
-        log.wheel_cvel[k] = d.cvel[idx.wheel_bodies]
-        log.com[k] = d.subtree_com[idx.platform]
-        log.contact[k] = d.sensordata[self.contact_adr]
-        log.act_force[k] = d.actuator_force[idx.ctrl]
-        log.n = k + 1
+        a, b = log.n, log.n + n
+        log.time[a:b] = times
+        for dst, src in self.qpos:
+            log.qpos[a:b, dst] = val[:, src]
+        for dst, src in self.qvel:
+            log.qvel[a:b, dst] = val[:, src]
+        log.xmat[a:b] = val[:, self.axes].reshape(n, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
+        for name, cols in self.wheel.items():
+            getattr(log, name)[a:b] = val[:, cols].reshape(n, N_LEGS, -1)
+        log.com[a:b] = val[:, self.com]
+        log.act_force[a:b] = val[:, self.force]
+        log.n = b
+        return slice(a, b)
+

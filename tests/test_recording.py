@@ -188,4 +188,4 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         server.wait(timeout=60)
     with RecordingReader(out) as rec:
         t, v = rec.series("/posture/pitch/true")
-        assert len(t) == 201 and rec.run_end["status"] == "complete"
+        assert len(t) == 200 and rec.run_end["status"] == "complete"

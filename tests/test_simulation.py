@@ -33,7 +33,9 @@ def test_step_control_advances_one_control_period_and_ends():
     np.testing.assert_allclose(np.diff([0.0] + times), 0.1, atol=1e-9)
     assert not sim.step_control()
     assert len(sim.ticks) == 5
-    assert sim.truth.n == 1 + 5 * 10  # ground truth at 100 Hz
+    # ground truth at 100 Hz, on the grid from the start: the tick [t, t + 0.1) samples t, ..., t + 0.09
+    np.testing.assert_allclose(sim.truth.view("time"), np.arange(50) * 0.01, atol=1e-9)
+    assert np.all(sim.truth.view("qpos")[:, 2] > 0.25)  # every row holds a state, the first included
 
 
 def test_same_scenario_and_seed_give_the_same_traces():
@@ -61,9 +63,14 @@ def test_robot_starts_resting_on_the_terrain_wherever_its_height():
 
 def test_control_latency_delays_the_targets():
     sim = Simulation.from_file(FLAT, {"run.latency": 0.03, "run.duration": 2.0})
-    assert sim._schedule[0] == (10, False, True) and (0, True, False) not in sim._schedule
-    assert [k for k, (_, apply, _) in enumerate(sim._schedule) if apply] == [2]  # after 30 of 100 steps
-    assert sum(n for n, _, _ in sim._schedule[:3]) == 30
+    assert sim._steps == (30, 70)  # steps before and after the targets act
+    sim.step_control()
+    assert np.all(sim.data.ctrl == sim.ticks.targets[0])
+    # the velocity targets act from 30 ms on: before, the joints kept the zero targets of the start
+    now = Simulation.from_file(FLAT, {"run.duration": 2.0})
+    now.step_control()
+    v_lag, v_now = sim.truth.view("qvel")[:4, sim.idx.qvel], now.truth.view("qvel")[:4, now.idx.qvel]
+    assert np.abs(v_lag[1:3]).max() < 0.2 * np.abs(v_now[1:3]).max()
     assert sim.run().ok
 
 

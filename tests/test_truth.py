@@ -13,17 +13,42 @@ SLOPE = {"terrain.kind": "slope", "terrain.pitch_deg": -12.0, "terrain.roll_deg"
 
 @pytest.fixture(scope="module")
 def moving_sim():
+    """A run on a slope, and a copy of its MjData at the instant of its newest truth sample.
+
+    The copy replays the last tick from the state at its start, up to that sample's time, so
+    MuJoCo's own queries on it see the state the probes sampled.
+    """
     sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", SLOPE)
-    for _ in range(40):
+    for _ in range(39):
         sim.step_control()
-    mujoco.mj_forward(sim.model, sim.data)
-    sim._sampler.sample(sim.data)
-    return sim
+    m, spec = sim.model, mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, sim.data, state, spec)
+    sim.step_control()
+    at = mujoco.MjData(m)
+    mujoco.mj_setState(m, at, state, spec)
+    at.ctrl[sim.idx.ctrl] = sim.ticks.targets[len(sim.ticks) - 1]
+    run = sim.scenario.run
+    mujoco.mj_step(m, at, nstep=run.steps_per_control - run.steps_per_sample)
+    mujoco.mj_forward(m, at)
+    assert at.time == pytest.approx(sim.truth.time[sim.truth.n - 1], abs=1e-12)
+    return sim, at
+
+
+def test_truth_rows_are_the_sampled_state(moving_sim):
+    sim, d = moving_sim
+    log, k, idx = sim.truth, sim.truth.n - 1, sim.idx
+    np.testing.assert_allclose(log.qpos[k], d.qpos, atol=1e-12)  # the quaternion's sign is MuJoCo's, positive w here
+    np.testing.assert_allclose(log.qvel[k], d.qvel, atol=1e-9)
+    np.testing.assert_allclose(log.xmat[k].ravel(), d.xmat[idx.platform], atol=1e-12)
+    np.testing.assert_allclose(log.wheel_pos[k], d.xpos[idx.wheel_bodies], atol=1e-12)
+    np.testing.assert_allclose(log.com[k], d.subtree_com[idx.platform], atol=1e-12)
+    np.testing.assert_allclose(log.act_force[k], d.actuator_force[idx.ctrl], atol=1e-9)
 
 
 def test_contact_forces_match_mj_contact_force(moving_sim):
-    sim = moving_sim
-    m, d = sim.model, sim.data
+    sim, d = moving_sim
+    m = sim.model
     f6 = np.zeros(6)
     force = sim.truth.contact_force()[-1]
     normal = sim.truth.normal_force()[-1]
@@ -43,8 +68,8 @@ def test_contact_forces_match_mj_contact_force(moving_sim):
 
 
 def test_slip_matches_mj_object_velocity(moving_sim):
-    sim = moving_sim
-    m, d = sim.model, sim.data
+    sim, d = moving_sim
+    m = sim.model
     vel = np.zeros(6)
     slip = sim.truth.slip()[-1]
     pos = sim.truth.contact_pos()[-1]
@@ -56,13 +81,13 @@ def test_slip_matches_mj_object_velocity(moving_sim):
 
 
 def test_force_sensors_read_the_same_force_in_the_platform_frame(moving_sim):
-    sim = moving_sim
+    sim, d = moving_sim
     over_noise = sim.scenario.sensors.force
     from hylos_sim.sensors import ForceSensors
 
     sensor = ForceSensors(sim.model, type(over_noise)(enabled=True, noise=0.0), np.random.default_rng(0))
-    R = sim.data.xmat[sim.idx.platform].reshape(3, 3)
-    np.testing.assert_allclose(R @ sensor.read(sim.data, sim.idx).T, sim.truth.contact_force()[-1].T, atol=1e-9)
+    R = d.xmat[sim.idx.platform].reshape(3, 3)
+    np.testing.assert_allclose(R @ sensor.read(d, sim.idx).T, sim.truth.contact_force()[-1].T, atol=1e-9)
 
 
 def test_a_contact_without_force_is_not_a_contact():

@@ -1,0 +1,114 @@
+"""The simulator's sample clock: probes that MuJoCo itself samples, read once per control tick.
+
+Ground truth and the inclinometer's accelerometer input are wanted at ``run.sample_rate``
+(100 Hz), ten times the control rate. Stopping the physics at every sample to copy state from
+Python cost more than the controller; instead the model carries *probe* sensors with a history
+(MuJoCo >= 3.5: ``interval`` = the sample period, ``nsample`` = samples per control tick), so one
+``mj_step(nstep=...)`` per tick samples them on the sample grid and the tick's samples are read
+back in one gather.
+
+A probe computed in the step that starts at time t reads the state at t, so the samples of the
+tick [t0, t0 + T) are at t0, t0 + dt_s, ..., t0 + T - dt_s: the first is the state the
+controller saw at the tick's start.
+
+The probes are instrumentation of the testbed, not sensors of the robot; they are added to the
+compiled model here (``add_probes``), next to the robot's own sensors of ``models/hylos.xml``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .kinematics import JOINTS, LEGS
+
+PREFIX = "probe_"
+_S, _O = mujoco.mjtSensor, mujoco.mjtObj
+
+
+def probe_list() -> list[tuple[str, mujoco.mjtSensor, mujoco.mjtObj, str]]:
+    """(name, sensor type, object type, object name) of every probe, in column order."""
+    xb = _O.mjOBJ_XBODY  # the body's own frame (mjOBJ_BODY would be its inertial frame)
+    out = [("platform_pos", _S.mjSENS_FRAMEPOS, xb, "platform"),
+           ("platform_quat", _S.mjSENS_FRAMEQUAT, xb, "platform"),
+           ("platform_xaxis", _S.mjSENS_FRAMEXAXIS, xb, "platform"),
+           ("platform_yaxis", _S.mjSENS_FRAMEYAXIS, xb, "platform"),
+           ("platform_zaxis", _S.mjSENS_FRAMEZAXIS, xb, "platform"),
+           ("platform_vel", _S.mjSENS_FRAMELINVEL, xb, "platform"),  # world frame
+           ("platform_gyro", _S.mjSENS_GYRO, _O.mjOBJ_SITE, "imu"),  # platform frame (the imu site is aligned)
+           ("com", _S.mjSENS_SUBTREECOM, _O.mjOBJ_BODY, "platform")]
+    for leg in LEGS:
+        out += [(f"{leg}_wheel_pos", _S.mjSENS_FRAMEPOS, xb, f"{leg}_wheel"),
+                (f"{leg}_wheel_vel", _S.mjSENS_FRAMELINVEL, xb, f"{leg}_wheel"),
+                (f"{leg}_wheel_angvel", _S.mjSENS_FRAMEANGVEL, xb, f"{leg}_wheel"),
+                (f"{leg}_contact", _S.mjSENS_CONTACT, _O.mjOBJ_GEOM, f"{leg}_wheel_collision")]
+    for leg in LEGS:
+        for j in JOINTS:
+            out += [(f"{leg}_{j}_pos", _S.mjSENS_JOINTPOS, _O.mjOBJ_JOINT, f"{leg}_{j}"),
+                    (f"{leg}_{j}_vel", _S.mjSENS_JOINTVEL, _O.mjOBJ_JOINT, f"{leg}_{j}"),
+                    (f"{leg}_{j}_force", _S.mjSENS_ACTUATORFRC, _O.mjOBJ_ACTUATOR, f"{leg}_{j}")]
+    return out
+
+
+def add_probes(spec: mujoco.MjSpec, sample_dt: float, per_tick: int) -> None:
+    """Add the probes to ``spec``: sampled every ``sample_dt`` s, ``per_tick`` samples kept.
+
+    A contact probe copies the robot's own ``<leg>_contact`` sensor (found, force, point; net force).
+    MuJoCo samples when the time passes phase + k * period; the phase of minus half a physics step
+    puts those instants between steps, so the time accumulated in floating point cannot make a
+    sample slip one step late (it did, at phase 0, in about one tick in four).
+    """
+    half_step = 0.5 * spec.option.timestep
+    for name, typ, objtype, objname in probe_list():
+        kw = {}
+        if typ == _S.mjSENS_CONTACT:  # probe "<leg>_contact" copies the robot's sensor of that name
+            kw["intprm"] = spec.sensor(name).intprm
+        s = spec.add_sensor(name=PREFIX + name, type=typ, objtype=objtype, objname=objname, **kw)
+        s.nsample = per_tick
+        s.interval = [sample_dt, -half_step]
+
+
+class ProbeReader:
+    """Reads the last ``per_tick`` samples of every probe in one gather: ``(times (n,), values (n, K))``.
+
+    ``columns[name]`` is the slice of a probe's components in ``values``. All probes share one
+    sample period and length, so their ring buffers turn together: the cursor of the first tells
+    where the oldest sample of each is.
+    """
+
+    def __init__(self, m: mujoco.MjModel):
+        probes = [m.sensor(PREFIX + p[0]) for p in probe_list()]
+        n = int(m.sensor_history[probes[0].id, 0])
+        if n < 1 or any(int(m.sensor_history[s.id, 0]) != n for s in probes):
+            raise ValueError("every probe needs the same nsample (see sampling.add_probes)")
+        self.n = n
+        self._probes = [(s.id, int(s.dim[0])) for s in probes]
+        self.columns: dict[str, slice] = {}
+        index = []  # per probe: (n cursors, n samples, dim) addresses into d.history
+        k = 0
+        for (name, *_), s in zip(probe_list(), probes):
+            dim, adr = int(s.dim[0]), int(m.sensor_historyadr[s.id])
+            self.columns[name] = slice(k, k + dim)
+            k += dim
+            # buffer: [last compute time, cursor (newest), n times, n x dim values]
+            logical = (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n  # [cursor, oldest..newest]
+            index.append(adr + 2 + n + logical[:, :, None] * dim + np.arange(dim))
+        self._values = np.concatenate(index, axis=-1)  # (cursor, sample, K)
+        first = int(m.sensor_historyadr[probes[0].id])
+        self._cursor = first + 1
+        self._times = first + 2 + (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n
+        self.width = k
+
+    def start(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """Make the first sample the state at ``d.time`` (call after setting the initial state).
+
+        A reset leaves the last compute time at the phase, so MuJoCo would sample first one period
+        later, and the buffer's newest entry, stamped at the reset time, holds zeros.
+        """
+        last = d.time - 0.5 * m.opt.timestep
+        for sid, dim in self._probes:
+            mujoco.mj_initSensorHistory(m, d, sid, None, np.zeros((self.n, dim)), last - m.sensor_interval[sid, 0])
+
+    def read(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        c = int(d.history[self._cursor])
+        return d.history[self._times[c]], d.history[self._values[c]]
