@@ -66,6 +66,8 @@ class PaperController:
         self.height = cfg.height if cfg.height is not None else float(-(home.centre[:, 2] - params.rw).mean())
         self.kp = np.asarray(cfg.kp, float)
         self.kt = np.asarray(cfg.kt, float)
+        self._limits = params.speed_limit[:, [0, 1, 3]]  # alpha, beta, omega
+        self._steer_limit = params.speed_limit[:, 2]
         self.gamma_target: np.ndarray | None = None
         self.prev_slope: tuple[float, float] | None = None
 
@@ -84,17 +86,18 @@ class PaperController:
         vt, err = trajectory_feedback(u, u_d, u_d_dot, self.kt, cfg.feedforward_path)
 
         tilt = tilt_matrix(meas.phi, meas.psi)
+        vx, vy, theta_dot = vt.tolist()
         if cfg.posture:
             p_dot = self.kp * (desired.vector() - posture.vector())  # eq. 19
             if cfg.feedforward_slope:
                 p_dot[:2] += self._slope_rate(normals[0], tilt)
-            rates = np.array([p_dot[0], p_dot[1], vt[2]])
-            v = tilt.T @ np.array([vt[0], vt[1], p_dot[2]])  # zg_dot ~ v_z (eq. 20)
+            rates = np.array([p_dot[0], p_dot[1], theta_dot])
+            v = tilt.T @ np.array([vx, vy, p_dot[2]])  # zg_dot ~ v_z (eq. 20)
             x_dot, leg_rates = p_dot[3:], None
             normal_rate = self._contact_keeping(points, normals, meas.forces)
         else:
-            rates = np.array([0.0, 0.0, vt[2]])
-            v = tilt.T @ np.array([vt[0], vt[1], 0.0])
+            rates = np.array([0.0, 0.0, theta_dot])
+            v = tilt.T @ np.array([vx, vy, 0.0])
             hold = cfg.hold_gain * (p.home - np.stack([meas.alpha, meas.beta], -1))
             x_dot, leg_rates, normal_rate = None, hold, None
         w = decoupling_matrix(meas.phi, meas.psi) @ rates  # eq. 17-18, 24
@@ -102,11 +105,12 @@ class PaperController:
                                normal_rate)
         self.gamma_target = sol.gamma
 
+        # one common scale keeps every leg's command within its speed limits (alpha, beta, omega)
         cmd = np.stack([sol.alpha_dot, sol.beta_dot, sol.omega], -1)
-        limits = p.speed_limit[:, [0, 1, 3]]
-        scale = float(min(1.0, np.min(limits / np.maximum(np.abs(cmd), 1e-12))))
+        scale = min(1.0, float((self._limits / np.maximum(np.abs(cmd), 1e-12)).min()))
         cmd *= scale
-        gamma_dot = np.clip(cfg.steer_gain * wrap_angle(sol.gamma - meas.gamma), -p.speed_limit[:, 2], p.speed_limit[:, 2])
+        gamma_dot = cfg.steer_gain * wrap_angle(sol.gamma - meas.gamma)
+        gamma_dot = np.minimum(np.maximum(gamma_dot, -self._steer_limit), self._steer_limit)
         targets = np.stack([cmd[:, 0], cmd[:, 1], gamma_dot, cmd[:, 2]], -1)
         return ControlOutput(targets, posture, desired, normals, points, sol.gamma.copy(), err, u_d, scale)
 
@@ -121,6 +125,8 @@ class PaperController:
         twisted. Both are off by default.
         """
         cfg = self.cfg
+        if cfg.load_gain <= 0 and cfg.contact_gain <= 0:
+            return None
         rate = np.zeros(4)
         if forces is not None and cfg.load_gain > 0:
             rate += cfg.load_gain * twist_load(forces, normals) * TWIST_MODE * 2.0

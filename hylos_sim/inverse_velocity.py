@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LegState, RobotParams, contact_points, cross, wheel_axle
+from .kinematics import LegState, RobotParams, contact_points, cross, param_constant, wheel_axle
 
 SINGULAR_DET = 1e-4  # m^2: |det| of the 2 x 2 leg system below which it is damped
 DAMPING = 1e-2  # m: damping of the least-squares solve near the singularity
@@ -52,23 +52,24 @@ def wheelbase_jacobian(state: LegState) -> np.ndarray:
     return np.stack([da[:, 0], db[:, 0]], axis=-1)
 
 
-def solve_leg_rates(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve the per-leg 2 x 2 systems A (4, 2, 2) x = b (4, 2); damped least squares near singular.
+def solve_leg_rates(a11, a12, a21, a22, b1, b2) -> tuple[np.ndarray, np.ndarray]:
+    """Solve the per-leg 2 x 2 systems [[a11, a12], [a21, a22]] x = (b1, b2), each argument (4,).
 
     Cramer's rule, vectorised over the legs; where |det A| < SINGULAR_DET the damped normal
     equations (A^T A + DAMPING^2 I) x = A^T b are solved instead.
     """
-    a11, a12, a21, a22 = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
     det = a11 * a22 - a12 * a21
     ok = np.abs(det) > SINGULAR_DET
-    safe = np.where(ok, det, 1.0)
-    x = np.stack([(a22 * b[:, 0] - a12 * b[:, 1]) / safe, (a11 * b[:, 1] - a21 * b[:, 0]) / safe], axis=-1)
-    if not ok.all():
-        At = np.swapaxes(A, 1, 2)
-        M = At @ A + DAMPING**2 * np.eye(2)
-        damped = np.linalg.solve(M, (At @ b[:, :, None]))[:, :, 0]
-        x = np.where(ok[:, None], x, damped)
-    return x
+    if not ok.all():  # damping: det -> det(A^T A + d^2 I), rhs -> A^T b
+        d2 = DAMPING**2
+        m11, m12, m22 = a11 * a11 + a21 * a21 + d2, a11 * a12 + a21 * a22, a12 * a12 + a22 * a22 + d2
+        r1, r2 = a11 * b1 + a21 * b2, a12 * b1 + a22 * b2
+        det_m = m11 * m22 - m12 * m12
+        x1 = np.where(ok, (a22 * b1 - a12 * b2) / np.where(ok, det, 1.0), (m22 * r1 - m12 * r2) / det_m)
+        x2 = np.where(ok, (a11 * b2 - a21 * b1) / np.where(ok, det, 1.0), (m11 * r2 - m12 * r1) / det_m)
+        return x1, x2
+    inv = 1.0 / det
+    return (a22 * b1 - a12 * b2) * inv, (a11 * b2 - a21 * b1) * inv
 
 
 def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_prev: np.ndarray,
@@ -76,41 +77,36 @@ def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_pr
     """Eq. 11 / 15: the steering angle that turns the axle perpendicular to V.
 
     Of the solutions gamma* + k pi, the one nearest the previous angle within the joint range
-    (no 180 degree flips: the wheel rate changes sign instead). Where |V| < ``min_speed`` the
-    previous angle is kept.
+    (no 180 degree flips: the wheel rate changes sign instead); where none is within the range
+    (a range narrower than pi), the range end nearer the previous angle. Where |V| < ``min_speed``
+    the previous angle is kept.
     """
     gamma_prev = np.asarray(gamma_prev, float)
-    Vs = np.einsum("lji,lj->li", state.steer_rot, V)  # V in the steering body frame, before gamma
-    h0, h1 = _heading_axes(params)
-    vx, vy = np.einsum("li,li->l", Vs, h0), np.einsum("li,li->l", Vs, h1)
+    heading = param_constant(params, "heading", _heading_axes)  # (4, 3, 2): at gamma = 0 and 90 deg
+    vx, vy = (V[:, None, :] @ state.steer_rot @ heading)[:, 0].T  # V along them, in the steering body frame
     base = np.arctan2(vy, vx)
-    cands = base[:, None] + np.pi * np.arange(-3, 4)[None, :]
-    lo, hi = params.joint_range[:, 2, :1], params.joint_range[:, 2, 1:]
-    inside = (cands >= lo) & (cands <= hi)
-    cands = np.where(inside.any(axis=1, keepdims=True), cands, np.clip(cands, lo, hi))
-    cost = np.where(inside | ~inside.any(axis=1, keepdims=True), np.abs(cands - gamma_prev[:, None]), np.inf)
-    best = cands[np.arange(4), np.argmin(cost, axis=1)]
-    return np.where(np.hypot(vx, vy) < min_speed, gamma_prev, best)
+    near = base + np.pi * np.rint((gamma_prev - base) * (1.0 / np.pi))  # nearest solution to the previous angle
+    lo, hi = params.joint_range[:, 2, 0], params.joint_range[:, 2, 1]
+    if ((near < lo) | (near > hi)).any():  # the next one back toward the range, else the nearer range end
+        back = np.where(near > hi, near - np.pi, near + np.pi)
+        end = np.where(np.abs(lo - gamma_prev) <= np.abs(hi - gamma_prev), lo, hi)
+        inside = lambda g: (g >= lo) & (g <= hi)  # noqa: E731
+        near = np.where(inside(near), near, np.where(inside(back), back, end))
+    return np.where(np.hypot(vx, vy) < min_speed, gamma_prev, near)
 
 
-_HEADING: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _heading_axes(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    """Heading directions at gamma = 0 and 90 deg in the steering frame (axle x axis, axis x that)."""
-    hit = _HEADING.get(id(params))
-    if hit is None:
-        h0 = cross(params.wheel_axis, params.steer_axis)
-        hit = _HEADING[id(params)] = (h0, cross(params.steer_axis, h0))
-    return hit
+def _heading_axes(params: RobotParams) -> np.ndarray:
+    """Heading directions at gamma = 0 and 90 deg in the steering frame (axle x axis, axis x that), as
+    the columns of (4, 3, 2)."""
+    h0 = cross(params.wheel_axis, params.steer_axis)
+    return np.stack([h0, cross(params.steer_axis, h0)], axis=-1)
 
 
 def wheel_rate(state: LegState, params: RobotParams, gamma: np.ndarray, normals: np.ndarray,
                V: np.ndarray) -> np.ndarray:
     """omega_i from the t row of eq. 10: rw omega_i (sigma_i x n_i) cancels V along t."""
-    sigma = wheel_axle(state, params, gamma)
-    sxn = cross(sigma, normals)
-    return np.einsum("li,li->l", sxn, V) / (params.rw * np.maximum(np.einsum("li,li->l", sxn, sxn), 1e-9))
+    sxn = cross(wheel_axle(state, params, gamma), normals)
+    return (sxn * V).sum(-1) / (params.rw * np.maximum((sxn * sxn).sum(-1), 1e-9))
 
 
 def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, v: np.ndarray,
@@ -127,25 +123,23 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
     """
     n = np.asarray(normals, float)
     points = contact_points(state, params, n)
-    base = v[None, :] + cross(w[None, :], points)  # v + omega x r_i
+    base = v + cross(w, points)  # v + omega x r_i
     # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
     # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)
     dc_da, dc_db = centre_jacobian(state)
     axn = params.rw[:, None] * cross(state.axis, n)
     Ja, Jb = dc_da - axn, dc_db - axn
     if leg_rates is None:
-        jx = np.stack([dc_da[:, 0], dc_db[:, 0]], axis=-1)  # eq. 12: d(x_i)/d(alpha, beta)
-        A = np.stack([np.stack([np.einsum("li,li->l", n, Ja), np.einsum("li,li->l", n, Jb)], -1), jx], 1)
-        rhs_n = -np.einsum("li,li->l", n, base)
+        # the n row (contact kept, or moving at normal_rate) and the wheelbase row (eq. 12: x_dot = j_i . q_dot)
+        rhs_n = -(n * base).sum(-1)
         if normal_rate is not None:
             rhs_n = rhs_n + np.asarray(normal_rate, float)
-        b = np.stack([rhs_n, np.asarray(x_dot, float)], -1)
-        ab = solve_leg_rates(A, b)
+        a_dot, b_dot = solve_leg_rates((n * Ja).sum(-1), (n * Jb).sum(-1), dc_da[:, 0], dc_db[:, 0],
+                                       rhs_n, np.asarray(x_dot, float))
     else:
-        ab = np.asarray(leg_rates, float)
-    V = base + ab[:, 0, None] * Ja + ab[:, 1, None] * Jb
-    V = V - np.einsum("li,li->l", V, n)[:, None] * n  # tangential part (zero normal part when solved)
+        a_dot, b_dot = np.asarray(leg_rates, float).T
+    V = base + a_dot[:, None] * Ja + b_dot[:, None] * Jb
+    V = V - (V * n).sum(-1)[:, None] * n  # tangential part (zero normal part when solved)
     gamma = steering_angle(state, params, V, gamma_prev, min_speed)
     omega = wheel_rate(state, params, gamma, n, V)
-    return LegRates(ab[:, 0], ab[:, 1], omega, gamma, V)
-
+    return LegRates(a_dot, b_dot, omega, gamma, V)

@@ -12,6 +12,9 @@ contact frames (Sec. II-B), locomotion matrix L_i (eq. 5-6, from eq. 4), leg Jac
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+
+import math
 
 import numpy as np
 
@@ -47,7 +50,7 @@ class RobotParams:
     link_mass: np.ndarray  # (4, 3): thigh, shank, steer + wheel
     link_com: np.ndarray  # (4, 3, 3): com in thigh frame, shank frame, steer frame
 
-    @property
+    @cached_property
     def total_mass(self) -> float:
         return float(self.platform_mass + self.link_mass.sum())
 
@@ -60,17 +63,14 @@ class RobotParams:
         return np.linalg.norm(self.wheel_offset, axis=-1)
 
 
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
 def cross(a, b) -> np.ndarray:
-    """a x b over the last axis of (..., 3) arrays; several times faster than np.cross on small arrays."""
+    """a x b over the last axis of (..., 3) arrays, broadcast; several times faster than np.cross on small arrays."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
+    return a.take(_NEXT, -1) * b.take(_AFTER, -1) - a.take(_AFTER, -1) * b.take(_NEXT, -1)
 
 
 def skew(a: np.ndarray) -> np.ndarray:
@@ -83,10 +83,6 @@ def skew(a: np.ndarray) -> np.ndarray:
     return k
 
 
-_SKEW_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-_EYE = np.eye(3)
-
-
 def _skew_pair(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """[a]x and [a]x^2, cached by array identity: the joint axes are constants of the model."""
     hit = _SKEW_CACHE.get(id(axis))
@@ -94,6 +90,10 @@ def _skew_pair(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         k = skew(axis)
         hit = _SKEW_CACHE[id(axis)] = (axis, k, k @ k)
     return hit[1], hit[2]
+
+
+_SKEW_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_EYE = np.eye(3)
 
 
 def axis_rotation(axis: np.ndarray, angle) -> np.ndarray:
@@ -105,6 +105,11 @@ def axis_rotation(axis: np.ndarray, angle) -> np.ndarray:
         k2 = k @ k
     angle = np.asarray(angle, float)[..., None, None]
     return _EYE + np.sin(angle) * k + (1 - np.cos(angle)) * k2
+
+
+def _apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R_i v_i for stacks of matrices (..., 3, 3) and vectors (..., 3)."""
+    return (R @ v[..., None])[..., 0]
 
 
 def rot_x(a):
@@ -129,10 +134,9 @@ def attitude(theta: float, psi: float, phi: float) -> np.ndarray:
 
 def euler_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
     """(theta, psi, phi) = yaw, pitch, roll of R = Rz Ry Rx."""
-    psi = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
-    theta = float(np.arctan2(R[1, 0], R[0, 0]))
-    phi = float(np.arctan2(R[2, 1], R[2, 2]))
-    return theta, psi, phi
+    r = R.tolist()
+    psi = math.asin(min(1.0, max(-1.0, -r[2][0])))
+    return math.atan2(r[1][0], r[0][0]), psi, math.atan2(r[2][1], r[2][2])
 
 
 def decoupling_matrix(phi: float, psi: float) -> np.ndarray:
@@ -142,7 +146,7 @@ def decoupling_matrix(phi: float, psi: float) -> np.ndarray:
     omega_x = phi_dot - theta_dot sin(psi), omega_y = psi_dot cos(phi) + theta_dot cos(psi) sin(phi),
     omega_z = theta_dot cos(psi) cos(phi) - psi_dot sin(phi).
     """
-    sf, cf, sp, cp = np.sin(phi), np.cos(phi), np.sin(psi), np.cos(psi)
+    sf, cf, sp, cp = math.sin(phi), math.cos(phi), math.sin(psi), math.cos(psi)
     return np.array([[1.0, 0.0, -sp], [0.0, cf, cp * sf], [0.0, -sf, cp * cf]])
 
 
@@ -168,20 +172,37 @@ def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> 
     the mirroring sign applies to the whole x expression; the contact point is rw below along n.
     """
     alpha = np.asarray(alpha, float)
-    beta = np.asarray(beta, float)
-    thigh = axis_rotation(params.axis, alpha)
-    shank = axis_rotation(params.axis, alpha + beta)
-    knee = params.hip + np.einsum("lij,lj->li", thigh, params.knee_offset)
-    centre = knee + np.einsum("lij,lj->li", shank, params.wheel_offset)
+    thigh, shank = axis_rotation(params.axis, np.array([alpha, alpha + np.asarray(beta, float)]))
+    knee = params.hip + _apply(thigh, params.knee_offset)
+    centre = knee + _apply(shank, params.wheel_offset)
     steer = shank @ params.steer_rot
-    mu = np.einsum("lij,lj->li", steer, params.steer_axis)
+    mu = _apply(steer, params.steer_axis)
     return LegState(params.hip, knee, centre, thigh, shank, steer, params.axis, mu)
+
+
+_PARAM_CACHE: dict[tuple[int, str], tuple[RobotParams, object]] = {}
+
+
+def param_constant(params: RobotParams, name: str, make):
+    """``make(params)``, computed once per parameter set: constants of the model the per-tick math reuses."""
+    hit = _PARAM_CACHE.get((id(params), name))
+    if hit is None or hit[0] is not params:
+        hit = _PARAM_CACHE[(id(params), name)] = (params, make(params))
+    return hit[1]
+
+
+def _axle_terms(params: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The wheel axis x, k x x and k (k . x) for the steering axis k: Rodrigues on the axle vector."""
+    k, x = params.steer_axis, params.wheel_axis
+    return x, cross(k, x), k * np.sum(k * x, axis=-1, keepdims=True)
 
 
 def wheel_axle(state: LegState, params: RobotParams, gamma: np.ndarray) -> np.ndarray:
     """Axle unit vectors sigma_i in R after steering by gamma (rotation about mu_i)."""
-    rot = axis_rotation(params.steer_axis, gamma)
-    return np.einsum("lij,ljk,lk->li", state.steer_rot, rot, params.wheel_axis)
+    x, kx, kkx = param_constant(params, "axle", _axle_terms)
+    g = np.asarray(gamma, float)[..., None]
+    c = np.cos(g)
+    return _apply(state.steer_rot, x * c + kx * np.sin(g) + kkx * (1.0 - c))
 
 
 def contact_points(state: LegState, params: RobotParams, normals: np.ndarray) -> np.ndarray:
@@ -234,19 +255,27 @@ def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np
     Oriented so that n . up > 0 (``up`` defaults to +z of the points' frame).
     """
     p = np.asarray(points, float)
-    centred = p - p.mean(axis=0)
+    centred = p - p.sum(axis=0) * (1.0 / len(p))
     n = np.linalg.eigh(centred.T @ centred)[1][:, 0]  # smallest principal direction
-    up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float)
-    return n if n @ up >= 0 else -n
+    flip = n[2] < 0 if up is None else n @ np.asarray(up, float) < 0
+    return -n if flip else n
+
+
+def _link_moments(params: RobotParams) -> np.ndarray:
+    """m_k c_k of each link (thigh, shank, wheel assembly) in its own frame, (4, 3, 3)."""
+    return params.link_mass[..., None] * params.link_com
 
 
 def centre_of_mass(params: RobotParams, state: LegState) -> np.ndarray:
-    """The whole robot's centre of mass in R at this leg configuration."""
-    thigh = state.hip + np.einsum("lij,lj->li", state.thigh_rot, params.link_com[:, 0])
-    shank = state.knee + np.einsum("lij,lj->li", state.shank_rot, params.link_com[:, 1])
-    wheel = state.centre + np.einsum("lij,lj->li", state.steer_rot, params.link_com[:, 2])
-    m = params.link_mass
-    total = params.platform_mass * params.platform_com + (m[:, 0, None] * thigh + m[:, 1, None] * shank + m[:, 2, None] * wheel).sum(0)
+    """The whole robot's centre of mass in R at this leg configuration.
+
+    sum_k m_k (o_k + R_k c_k) over the platform and each leg's thigh, shank and wheel assembly,
+    with o_k the link frame's origin (hip, knee, wheel centre) and c_k its local centre of mass.
+    """
+    m, mc = params.link_mass, param_constant(params, "link_moments", _link_moments)
+    origins = m[:, 0, None] * state.hip + m[:, 1, None] * state.knee + m[:, 2, None] * state.centre
+    offsets = _apply(state.thigh_rot, mc[:, 0]) + _apply(state.shank_rot, mc[:, 1]) + _apply(state.steer_rot, mc[:, 2])
+    total = params.platform_mass * params.platform_com + (origins + offsets).sum(axis=0)
     return total / params.total_mass
 
 

@@ -86,6 +86,8 @@ class ReferencePath:
         self.vx = np.gradient(x, t) if len(t) > 1 else np.zeros_like(x)
         self.vy = np.gradient(y, t) if len(t) > 1 else np.zeros_like(y)
         self.wz = np.gradient(self.theta, t) if len(t) > 1 else np.zeros_like(x)
+        self._pose = np.stack([self.x, self.y, self.theta], axis=1)
+        self._rate = np.stack([self.vx, self.vy, self.wz], axis=1)
 
     @property
     def length(self) -> float:
@@ -93,11 +95,12 @@ class ReferencePath:
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(x_d, y_d, theta_d) and (dx_d/dt, dy_d/dt, dtheta_d/dt) at time t."""
-        i = np.searchsorted(self.t, t)
-        pose = np.array([np.interp(t, self.t, a) for a in (self.x, self.y, self.theta)])
-        if i <= 0 or i >= len(self.t):
-            return pose, np.zeros(3)
-        return pose, np.array([self.vx[i - 1], self.vy[i - 1], self.wz[i - 1]])
+        i = int(np.searchsorted(self.t, t))
+        if i <= 0 or i >= len(self.t):  # before the start or after the end: held
+            return self._pose[0 if i <= 0 else -1].copy(), np.zeros(3)
+        t0, t1 = self.t[i - 1], self.t[i]
+        p0, p1 = self._pose[i - 1], self._pose[i]
+        return p0 + (p1 - p0) * ((t - t0) / (t1 - t0)), self._rate[i - 1].copy()
 
     def cross_track(self, x, y) -> np.ndarray:
         """Distance (m) from points (x, y) to the path polyline: nearest vertex, then its two segments.

@@ -12,11 +12,12 @@ reach (``stability``, Papadopoulos and Rey 1996).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, contact_points, cross, rot_x, rot_y
+from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, contact_points, cross, param_constant
 
 SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
 STABILITY_CANDIDATES = 17  # shifts tried by the stability rule
@@ -32,12 +33,16 @@ class Posture:
     x: np.ndarray  # (4,)
 
     def vector(self) -> np.ndarray:
-        return np.concatenate([[self.phi, self.psi, self.zg], self.x])
+        v = np.empty(3 + len(self.x))
+        v[:3] = self.phi, self.psi, self.zg
+        v[3:] = self.x
+        return v
 
 
 def tilt_matrix(phi: float, psi: float) -> np.ndarray:
     """Ry(psi) Rx(phi): the platform's attitude without its yaw."""
-    return rot_y(psi) @ rot_x(phi)
+    sf, cf, sp, cp = math.sin(phi), math.cos(phi), math.sin(psi), math.cos(psi)
+    return np.array([[cp, sp * sf, sp * cf], [0.0, cf, -sf], [-sp, cp * sf, cp * cf]])
 
 
 def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float, mode: str,
@@ -54,8 +59,8 @@ def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float
     static friction holds the robot on a slope the force balances gravity and points up (measured
     13-15 deg from the normal on a 15 deg side slope, tests/test_options.py).
     """
-    n = average_plane_normal(legs.centre, np.array([0.0, 0.0, 1.0]))  # legs hang below: +z of R is up
-    normals = np.tile(n, (4, 1))
+    n = average_plane_normal(legs.centre)  # legs hang below: +z of R is up
+    normals = np.repeat(n[None], len(legs.centre), axis=0)
     if mode == "per_wheel" and forces is not None and sigma is not None:
         t = cross(sigma, normals)
         t /= np.linalg.norm(t, axis=1, keepdims=True)
@@ -94,16 +99,13 @@ def twist_load(forces: np.ndarray, normals: np.ndarray) -> float:
     return float(TWIST_MODE @ fn * 2.0 / total) if total > 1e-6 else 0.0
 
 
-_FRACTION: dict[int, tuple[RobotParams, float]] = {}
-
-
 def _moving_fraction(params: RobotParams) -> float:
     """Share of the mass that moves with a common wheelbase shift (shanks, wheels, half thighs)."""
-    hit = _FRACTION.get(id(params))
-    if hit is None or hit[0] is not params:
-        m = params.link_mass
-        hit = _FRACTION[id(params)] = (params, float((0.5 * m[:, 0] + m[:, 1] + m[:, 2]).sum() / params.total_mass))
-    return hit[1]
+    def make(p: RobotParams) -> float:
+        m = p.link_mass
+        return float((0.5 * m[:, 0] + m[:, 1] + m[:, 2]).sum() / p.total_mass)
+
+    return param_constant(params, "moving_fraction", make)
 
 
 def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: float, psi: float) -> float:
@@ -113,7 +115,7 @@ def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: floa
     the platform's x axis projects to e = T[:2, 0].
     """
     tilt = tilt_matrix(phi, psi)
-    gap_r = centre_of_mass(params, legs) - points.mean(axis=0)
+    gap_r = centre_of_mass(params, legs) - points.sum(axis=0) * (1.0 / len(points))
     e = tilt[:2, 0]
     gap = (tilt[:2] @ gap_r) @ e / max(e @ e, 1e-9)
     return gap / (1.0 - _moving_fraction(params))
@@ -156,12 +158,12 @@ def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) 
 def desired_posture(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture,
                     height: float, x_nominal: np.ndarray, mode: str) -> Posture:
     """p_d: level platform, the set height, wheelbases from the ``paper`` or ``stability`` rule."""
-    current = float(np.mean(posture.x - x_nominal))
+    current = float((posture.x - x_nominal).sum()) / len(x_nominal)
     if mode == "paper":
         shift = current + com_shift(params, legs, points, posture.phi, posture.psi)
     else:
         shift = stability_shift(params, legs, points, posture, current)
-    shift = float(np.clip(shift, -SHIFT_RANGE, SHIFT_RANGE))
+    shift = min(SHIFT_RANGE, max(-SHIFT_RANGE, float(shift)))
     return Posture(0.0, 0.0, height, x_nominal + shift)
 
 

@@ -98,6 +98,8 @@ class ProbeReader:
         self._cursor = first + 1
         self._times = first + 2 + (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n
         self.width = k
+        self._vel = self.columns["platform_vel"]
+        self._axes = np.r_[self.columns["platform_xaxis"], self.columns["platform_yaxis"], self.columns["platform_zaxis"]]
 
     def start(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Make the first sample the state at ``d.time`` (call after setting the initial state).
@@ -112,3 +114,7 @@ class ProbeReader:
     def read(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         c = int(d.history[self._cursor])
         return d.history[self._times[c]], d.history[self._values[c]]
+
+    def platform_motion(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The platform's velocity (k, 3), world frame, and orientation (k, 3, 3) in samples ``values`` (k, K)."""
+        return values[:, self._vel], values[:, self._axes].reshape(-1, 3, 3).transpose(0, 2, 1)  # axes: R's columns

@@ -13,6 +13,7 @@ seeded ``np.random.Generator``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -46,9 +47,8 @@ def tilt_from_specific_force(f: np.ndarray) -> tuple[float, float]:
 
     With R = Rz Ry(psi) Rx(phi), R^T e_z = (-sin psi, sin phi cos psi, cos phi cos psi).
     """
-    phi = float(np.arctan2(f[1], f[2]))
-    psi = float(np.arctan2(-f[0], np.hypot(f[1], f[2])))
-    return phi, psi
+    fx, fy, fz = f.tolist()
+    return math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz))
 
 
 def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
@@ -77,6 +77,8 @@ class Inclinometer:
         self._v_prev: np.ndarray | None = None
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self._g = np.array([0.0, 0.0, GRAVITY])
+        self._weights: dict[int, np.ndarray] = {}  # filter weights per number of samples
+        self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
 
     def feed(self, v: np.ndarray, R: np.ndarray) -> None:
         """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
@@ -85,19 +87,17 @@ class Inclinometer:
             self._pending = (v, R)
 
     def _update(self, v: np.ndarray, R: np.ndarray) -> None:
-        """Run the filter over k samples at once: y_k = keep^k y_0 + sum_j (1 - keep) keep^(k-1-j) f_j."""
-        if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
-            self.filtered = R[0].T @ self._g
-            self._v_prev = v[0]
-            v, R = v[1:], R[1:]
-            if not len(v):
-                return
-        dv = np.diff(v, axis=0, prepend=self._v_prev[None]) * (1.0 / self.sample_dt) + self._g
-        f = np.einsum("kj,kji->ki", dv, R)  # R^T (a - g): the specific force in the site frame
-        k = len(v)
-        w = (1.0 - self.keep) * self.keep ** np.arange(k - 1, -1, -1)
+        """Run the filter over k samples at once: y_k = keep^k y_0 + sum_j (1 - keep) keep^(k-1-j) f_j.
+
+        ``v`` (k + 1, 3) holds the velocity before the first sample, then one per sample; ``R`` (k, 3, 3).
+        """
+        k = len(R)
+        dv = (v[1:] - v[:-1]) * (1.0 / self.sample_dt) + self._g
+        f = (dv[:, None, :] @ R)[:, 0]  # R^T (a - g): the specific force in the site frame
+        w = self._weights.get(k)
+        if w is None:
+            w = self._weights[k] = (1.0 - self.keep) * self.keep ** np.arange(k - 1, -1, -1)
         self.filtered = self.keep**k * self.filtered + w @ f
-        self._v_prev = v[-1]
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float]:
         if self.cfg.mode == "ideal":
@@ -105,13 +105,20 @@ class Inclinometer:
         else:
             # the imu site is at the platform's origin (checked in Indices): the free joint's linear
             # velocity, world frame, is the site's
-            v_now = d.qvel[idx.root_qvel: idx.root_qvel + 3][None]
+            v_now = d.qvel[idx.root_qvel: idx.root_qvel + 3]
             R_now = d.site_xmat[idx.imu_site].reshape(1, 3, 3)
-            if self._pending is not None:
-                v_now, R_now = np.concatenate([self._pending[0], v_now]), np.concatenate([self._pending[1], R_now])
-                self._pending = None
-            self._update(v_now, R_now)
+            if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
+                self.filtered = R_now[0].T @ self._g
+            elif self._pending is None:
+                self._update(np.stack([self._v_prev, v_now]), R_now)
+            else:
+                v, R = self._pending
+                self._update(np.concatenate([self._v_prev[None], v, v_now[None]]), np.concatenate([R, R_now]))
+            self._pending = None
+            self._v_prev = v_now.copy()
             phi, psi = tilt_from_specific_force(self.filtered)
+        if self._still:
+            return phi, psi
         bias = np.radians(self.cfg.bias_deg)
         noise = np.radians(self.cfg.noise_deg) * self.rng.standard_normal(2)
         return phi + bias[0] + noise[0], psi + bias[1] + noise[1]
@@ -141,15 +148,18 @@ class Localisation:
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
         theta, _, _ = true_attitude(d, idx)
-        x, y = d.xpos[idx.platform][:2]
+        x, y, _ = d.xpos[idx.platform].tolist()
         dt = max(d.time - self.last_time, 0.0)
         self.last_time = d.time
         c = self.cfg
         if c.drift_xy > 0:
             self.drift += c.drift_xy * np.sqrt(dt) * self.rng.standard_normal(2)
-        nxy = c.noise_xy * self.rng.standard_normal(2) if c.noise_xy > 0 else np.zeros(2)
-        nth = np.radians(c.noise_yaw_deg) * self.rng.standard_normal() if c.noise_yaw_deg > 0 else 0.0
-        return float(x + self.drift[0] + nxy[0]), float(y + self.drift[1] + nxy[1]), float(theta + nth)
+        if c.drift_xy > 0 or c.noise_xy > 0:
+            nxy = self.drift + (c.noise_xy * self.rng.standard_normal(2) if c.noise_xy > 0 else 0.0)
+            x, y = x + float(nxy[0]), y + float(nxy[1])
+        if c.noise_yaw_deg > 0:
+            theta += math.radians(c.noise_yaw_deg) * float(self.rng.standard_normal())
+        return x, y, theta
 
 
 class ForceSensors:

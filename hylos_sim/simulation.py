@@ -25,7 +25,8 @@ from .paths import build_path
 from .scenario import Scenario, load_scenario
 from .sensors import Measurement, SensorSuite
 from .terrain import build_terrain
-from .truth import TruthLog, TruthSampler
+from .sampling import ProbeReader
+from .truth import TruthLog
 
 MODEL_CACHE_SIZE = 8  # compiled models kept per process (a sweep's runs share terrains)
 _MODEL_CACHE: dict[str, tuple] = {}
@@ -151,7 +152,8 @@ class Simulation:
         self.tick = 0
         self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control)
         self.ticks = TickLog(self.n_ticks)
-        self._sampler = TruthSampler(self.model, self.data, self.idx, self.truth)
+        self._probes = ProbeReader(self.model)
+        self._probes.start(self.model, self.data)
         self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
         self._warning_index = np.array([int(w) for w in WARNINGS])
@@ -187,12 +189,11 @@ class Simulation:
             mujoco.mj_step(m, d, nstep=before)
         self._apply(out.targets.ravel())
         mujoco.mj_step(m, d, nstep=after)
-        rows = self._sampler.read_tick(d)
-        log = self.truth
-        if abs(log.time[rows.start] - start) > 0.25 * m.opt.timestep:
-            raise SimulationError(f"probe samples off the sample grid: first at {log.time[rows.start]:.6f} s, tick at {start:.6f} s", start)
-        first = rows.start + 1  # the tick's first sample is the state the sensors were read at
-        self.sensors.feed(log.qvel[first: rows.stop, self.idx.root_qvel: self.idx.root_qvel + 3], log.xmat[first: rows.stop])
+        times, samples = self._probes.read(d)
+        if abs(times[0] - start) > 0.25 * m.opt.timestep:
+            raise SimulationError(f"probe samples off the sample grid: first at {times[0]:.6f} s, tick at {start:.6f} s", start)
+        self.truth.append(times, samples)
+        self.sensors.feed(*self._probes.platform_motion(samples[1:]))  # the first is the state read at the tick
         self.tick += 1
         self._check()
         return self.tick < self.n_ticks

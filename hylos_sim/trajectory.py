@@ -9,6 +9,8 @@ forward: v_t += R_theta^T u_d_dot.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -26,8 +28,8 @@ def heading_rotation(theta: float) -> np.ndarray:
 def tracking_error(u: np.ndarray, u_d: np.ndarray) -> np.ndarray:
     """Delta zeta = R_theta^T (u_d - u) of eq. 22, the heading error wrapped."""
     du = np.asarray(u_d, float) - np.asarray(u, float)
-    du[2] = wrap_angle(du[2])
-    return heading_rotation(u[2]).T @ du
+    c, s = math.cos(u[2]), math.sin(u[2])
+    return np.array([c * du[0] + s * du[1], c * du[1] - s * du[0], (du[2] + math.pi) % (2 * math.pi) - math.pi])
 
 
 def trajectory_feedback(u: np.ndarray, u_d: np.ndarray, u_d_dot: np.ndarray, kt: np.ndarray,

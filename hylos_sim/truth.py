@@ -21,36 +21,67 @@ MIN_FORCE = 1e-6  # N: below this a found contact carries no load
 
 
 class TruthLog:
-    """Preallocated ground-truth arrays; ``n`` rows filled so far."""
+    """Preallocated ground-truth arrays; ``n`` rows filled so far.
+
+    The loop appends each tick's probe samples as :class:`.ProbeReader` reads them (:meth:`append`:
+    one copy of a raw block); the fields (``qpos``, ``xmat``, ``contact``, ...) are laid out from the raw columns
+    when first read after new rows arrived, for those rows only.
+    """
 
     FIELDS = ("time", "qpos", "qvel", "xmat", "wheel_pos", "wheel_vel", "wheel_angvel", "com", "contact", "act_force")
+    SHAPES = {"xmat": (3, 3), "wheel_pos": (N_LEGS, 3), "wheel_vel": (N_LEGS, 3), "wheel_angvel": (N_LEGS, 3),
+              "com": (3,), "contact": (N_LEGS, 7)}  # and qpos (nq,), qvel (nv,), act_force (nu,)
 
     def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int):
         """Arrays for ``capacity`` samples, written once so that their memory is resident from the
-        start: a run's memory does not grow while it runs (about 1.1 kB a sample)."""
-        self.capacity = capacity
+        start: a run's memory does not grow while it runs (about 2.3 kB a sample)."""
         self.n = 0
+        self._laid_out = 0
         self.act_dof = m.jnt_dofadr[m.actuator_trnid[idx.ctrl, 0]]
-        z = lambda *shape: np.full((capacity,) + shape, 0.0)  # noqa: E731 (written, not lazily mapped)
-        self.time = z()
-        self.qpos = z(m.nq)
-        self.qvel = z(m.nv)
-        self.xmat = z(3, 3)  # platform orientation
-        self.wheel_pos = z(N_LEGS, 3)  # wheel centres, world
-        self.wheel_vel = z(N_LEGS, 3)  # linear velocity of the wheel centres, world
-        self.wheel_angvel = z(N_LEGS, 3)  # angular velocity of the wheels, world
-        self.com = z(3)  # whole robot centre of mass, world
-        self.contact = z(N_LEGS, 7)  # contact sensors: found, force on ground, point
-        self.act_force = z(len(idx.ctrl))
+        self._layout = _Layout(ProbeReader(m).columns, idx)
+        self._shapes = {**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),),
+                        "raw": (self._layout.width,)}
+        self.capacity = 0
+        self._arrays: dict[str, np.ndarray] = {}
+        self._resize(max(1, capacity))
+
+    def _resize(self, capacity: int) -> None:
+        arrays = {"time": np.full(capacity, 0.0)}  # written, not lazily mapped
+        arrays.update({name: np.full((capacity,) + shape, 0.0) for name, shape in self._shapes.items()})
+        for name, old in self._arrays.items():
+            arrays[name][: self.capacity] = old
+        self._arrays, self.capacity = arrays, capacity
 
     def grow(self) -> None:
-        new = max(16, self.capacity * 2)
-        for name in self.FIELDS:
-            old = getattr(self, name)
-            arr = np.zeros((new,) + old.shape[1:])
-            arr[: self.capacity] = old
-            setattr(self, name, arr)
-        self.capacity = new
+        self._resize(max(16, self.capacity * 2))
+
+    def append(self, times: np.ndarray, raw: np.ndarray) -> slice:
+        """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them."""
+        k = len(times)
+        while self.n + k > self.capacity:
+            self.grow()
+        a, b = self.n, self.n + k
+        self._arrays["time"][a:b] = times
+        self._arrays["raw"][a:b] = raw
+        self.n = b
+        return slice(a, b)
+
+    def _field(self, name: str) -> np.ndarray:
+        if self._laid_out < self.n:
+            self._layout.fill(self._arrays, self._laid_out, self.n)
+            self._laid_out = self.n
+        return self._arrays[name]
+
+    time = property(lambda self: self._arrays["time"])
+    qpos = property(lambda self: self._field("qpos"))
+    qvel = property(lambda self: self._field("qvel"))
+    xmat = property(lambda self: self._field("xmat"), doc="platform orientation")
+    wheel_pos = property(lambda self: self._field("wheel_pos"), doc="wheel centres, world")
+    wheel_vel = property(lambda self: self._field("wheel_vel"), doc="linear velocity of the wheel centres, world")
+    wheel_angvel = property(lambda self: self._field("wheel_angvel"), doc="angular velocity of the wheels, world")
+    com = property(lambda self: self._field("com"), doc="whole robot centre of mass, world")
+    contact = property(lambda self: self._field("contact"), doc="contact sensors: found, force on ground, point")
+    act_force = property(lambda self: self._field("act_force"))
 
     def view(self, name: str) -> np.ndarray:
         if name in self.FIELDS:
@@ -100,46 +131,30 @@ class TruthLog:
         return np.abs(self.act_force[rows] * self.qvel[rows][:, self.act_dof]).sum(axis=1)
 
 
-class TruthSampler:
-    """Copies each tick's probe samples into the log; the first sample is the state at ``d.time``."""
+class _Layout:
+    """Where each field's components sit in the probes' raw columns."""
 
-    def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, idx: Indices, log: TruthLog):
-        self.idx, self.log = idx, log
-        self.reader = ProbeReader(m)
-        self.reader.start(m, d)
-        c = self.reader.columns
+    def __init__(self, c: dict[str, slice], idx: Indices):
         def leg(part):  # block columns of one probe per leg, leg after leg
             return np.r_[tuple(c[f"{lg}_{part}"] for lg in LEGS)]
 
         def joints(part):  # block columns of one scalar probe per joint, in actuator order
             return np.array([c[f"{n}_{part}"].start for n in joint_names()])
 
-        r = idx.root_qpos
-        self.qpos = [(slice(r, r + 3), c["platform_pos"]), (slice(r + 3, r + 7), c["platform_quat"]), (idx.qpos, joints("pos"))]
-        v = idx.root_qvel
-        self.qvel = [(slice(v, v + 3), c["platform_vel"]), (slice(v + 3, v + 6), c["platform_gyro"]), (idx.qvel, joints("vel"))]
+        self.width = max(sl.stop for sl in c.values())
+        r, v = idx.root_qpos, idx.root_qvel
+        self.parts = [("qpos", slice(r, r + 3), c["platform_pos"]), ("qpos", slice(r + 3, r + 7), c["platform_quat"]),
+                      ("qpos", idx.qpos, joints("pos")),
+                      ("qvel", slice(v, v + 3), c["platform_vel"]), ("qvel", slice(v + 3, v + 6), c["platform_gyro"]),
+                      ("qvel", idx.qvel, joints("vel")), ("com", slice(None), c["com"]),
+                      ("act_force", slice(None), joints("force"))]
         self.axes = np.r_[c["platform_xaxis"], c["platform_yaxis"], c["platform_zaxis"]]
-        self.wheel = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
-        self.com = c["com"]
-        self.force = joints("force")
+        self.per_leg = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
 
-    def read_tick(self, d: mujoco.MjData) -> slice:
-        """Append the samples of the tick just stepped; returns the rows they went to."""
-        times, val = self.reader.read(d)
-        log, n = self.log, len(times)
-        while log.n + n > log.capacity:
-            log.grow()
-        a, b = log.n, log.n + n
-        log.time[a:b] = times
-        for dst, src in self.qpos:
-            log.qpos[a:b, dst] = val[:, src]
-        for dst, src in self.qvel:
-            log.qvel[a:b, dst] = val[:, src]
-        log.xmat[a:b] = val[:, self.axes].reshape(n, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
-        for name, cols in self.wheel.items():
-            getattr(log, name)[a:b] = val[:, cols].reshape(n, N_LEGS, -1)
-        log.com[a:b] = val[:, self.com]
-        log.act_force[a:b] = val[:, self.force]
-        log.n = b
-        return slice(a, b)
-
+    def fill(self, arrays: dict[str, np.ndarray], a: int, b: int) -> None:
+        raw = arrays["raw"][a:b]
+        for name, dst, src in self.parts:
+            arrays[name][a:b, dst] = raw[:, src]
+        arrays["xmat"][a:b] = raw[:, self.axes].reshape(b - a, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
+        for name, cols in self.per_leg.items():
+            arrays[name][a:b] = raw[:, cols].reshape(b - a, N_LEGS, -1)

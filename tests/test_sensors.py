@@ -96,3 +96,40 @@ def test_force_sensors_carry_the_robot_weight(scenario_file):
         sim.step_control()
     f = sim.sensors.force.read(sim.data, sim.idx)
     assert f.sum(axis=0)[2] == pytest.approx(sim.params.total_mass * 9.81, rel=0.05)
+
+
+def test_inclinometer_filters_every_sample_once_in_order(flat_model):
+    """The batched filter equals the plain per-sample recursion y += (1 - keep)(f - y), f = R^T (dv/dt + g),
+    over samples fed between reads and the one taken at each read (the state changes under it in place)."""
+    import mujoco
+
+    from hylos_sim.model import Indices
+    from hylos_sim.scenario import InclinometerConfig
+    from hylos_sim.sensors import GRAVITY, Inclinometer
+
+    m = flat_model
+    d, idx = mujoco.MjData(m), Indices(m)
+    d.qpos[idx.root_qpos + 3: idx.root_qpos + 7] = [0.98, 0.1, -0.15, 0.05]  # a tilted platform
+    mujoco.mj_forward(m, d)
+    dt, n, cutoff = 0.01, 10, 3.0
+    inc = Inclinometer(InclinometerConfig(noise_deg=0.0, cutoff_hz=cutoff), dt, np.random.default_rng(0))
+    R = d.site_xmat[idx.imu_site].reshape(3, 3).copy()
+    rng = np.random.default_rng(1)
+    keep, g = np.exp(-2 * np.pi * cutoff * dt), np.array([0.0, 0.0, GRAVITY])
+    ref = {"y": R.T @ g, "v": None}
+
+    def consume(v):  # the reference: one sample at a time
+        if ref["v"] is not None:
+            ref["y"] = ref["y"] + (1 - keep) * (R.T @ ((v - ref["v"]) / dt + g) - ref["y"])
+        ref["v"] = v
+
+    for _ in range(5):
+        v_now = rng.standard_normal(3)
+        d.qvel[idx.root_qvel: idx.root_qvel + 3] = v_now  # the state the read sees, written in place
+        phi, psi = inc.read(d, idx)
+        consume(v_now)
+        assert (phi, psi) == pytest.approx(tilt_from_specific_force(ref["y"]), abs=1e-12)
+        samples = rng.standard_normal((n - 1, 3))
+        inc.feed(samples, np.repeat(R[None], n - 1, axis=0))
+        for s in samples:
+            consume(s)
