@@ -66,8 +66,8 @@ class PaperController:
         self.height = cfg.height if cfg.height is not None else float(-(home.centre[:, 2] - params.rw).mean())
         self.kp = np.asarray(cfg.kp, float)
         self.kt = np.asarray(cfg.kt, float)
-        self._limits = params.speed_limit[:, [0, 1, 3]]  # alpha, beta, omega
-        self._steer_limit = params.speed_limit[:, 2]
+        self._limits = params.speed_limit[:, [0, 1, 3]].tolist()  # alpha, beta, omega per leg
+        self._steer_limit = params.speed_limit[:, 2].tolist()
         self.gamma_target: np.ndarray | None = None
         self.prev_slope: tuple[float, float] | None = None
 
@@ -105,13 +105,14 @@ class PaperController:
                                normal_rate)
         self.gamma_target = sol.gamma
 
-        # one common scale keeps every leg's command within its speed limits (alpha, beta, omega)
-        cmd = np.stack([sol.alpha_dot, sol.beta_dot, sol.omega], -1)
-        scale = min(1.0, float((self._limits / np.maximum(np.abs(cmd), 1e-12)).min()))
-        cmd *= scale
-        gamma_dot = cfg.steer_gain * wrap_angle(sol.gamma - meas.gamma)
-        gamma_dot = np.minimum(np.maximum(gamma_dot, -self._steer_limit), self._steer_limit)
-        targets = np.stack([cmd[:, 0], cmd[:, 1], gamma_dot, cmd[:, 2]], -1)
+        # one common scale keeps every leg's command within its speed limits (alpha, beta, omega);
+        # the steering follows its angle through a rate-limited servo
+        cmd = list(zip(sol.alpha_dot.tolist(), sol.beta_dot.tolist(), sol.omega.tolist()))
+        peak = max(abs(c) / lim for leg, limits in zip(cmd, self._limits) for c, lim in zip(leg, limits))
+        scale = 1.0 if peak <= 1.0 else 1.0 / peak
+        targets = np.array([(a * scale, b * scale, min(lim, max(-lim, cfg.steer_gain * wrap_angle(g - g_meas))), om * scale)
+                            for (a, b, om), g, g_meas, lim in zip(cmd, sol.gamma.tolist(), meas.gamma.tolist(),
+                                                                 self._steer_limit)])
         return ControlOutput(targets, posture, desired, normals, points, sol.gamma.copy(), err, u_d, scale)
 
     def _contact_keeping(self, points: np.ndarray, normals: np.ndarray, forces: np.ndarray | None) -> np.ndarray | None:

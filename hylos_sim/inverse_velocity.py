@@ -18,11 +18,14 @@ Solve order (see shared/design/paper-notes.md):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LegState, RobotParams, contact_points, cross, param_constant, wheel_axle
+from . import vec3
+from .kinematics import LegState, RobotParams, _axle_terms, cross, leg_axle, param_constant
+from .vec3 import Vec
 
 SINGULAR_DET = 1e-4  # m^2: |det| of the 2 x 2 leg system below which it is damped
 DAMPING = 1e-2  # m: damping of the least-squares solve near the singularity
@@ -37,9 +40,16 @@ class LegRates:
     contact_velocity: np.ndarray  # (4, 3) V: contact velocity without wheel spin, tangential part
 
 
+def leg_centre_jacobian(axis: Vec, hip: Vec, knee: Vec, centre: Vec) -> tuple[Vec, Vec]:
+    """d(C)/d(alpha) and d(C)/d(beta) of one leg in R: the axis crossed with the arm to the wheel centre."""
+    return vec3.cross(axis, vec3.sub(centre, hip)), vec3.cross(axis, vec3.sub(centre, knee))
+
+
 def centre_jacobian(state: LegState) -> tuple[np.ndarray, np.ndarray]:
     """d(C_i)/d(alpha) and d(C_i)/d(beta) in R: the wheel centre's velocity per unit joint rate, (4, 3) each."""
-    return cross(state.axis, state.centre - state.hip), cross(state.axis, state.centre - state.knee)
+    cols = [leg_centre_jacobian(*leg) for leg in zip(state.axis.tolist(), state.hip.tolist(), state.knee.tolist(),
+                                                      state.centre.tolist())]
+    return np.array([c[0] for c in cols]), np.array([c[1] for c in cols])
 
 
 def wheelbase_jacobian(state: LegState) -> np.ndarray:
@@ -52,61 +62,56 @@ def wheelbase_jacobian(state: LegState) -> np.ndarray:
     return np.stack([da[:, 0], db[:, 0]], axis=-1)
 
 
-def solve_leg_rates(a11, a12, a21, a22, b1, b2) -> tuple[np.ndarray, np.ndarray]:
-    """Solve the per-leg 2 x 2 systems [[a11, a12], [a21, a22]] x = (b1, b2), each argument (4,).
+def solve_leg_rates(a11: float, a12: float, a21: float, a22: float, b1: float, b2: float) -> tuple[float, float]:
+    """Solve one leg's 2 x 2 system [[a11, a12], [a21, a22]] x = (b1, b2).
 
-    Cramer's rule, vectorised over the legs; where |det A| < SINGULAR_DET the damped normal
-    equations (A^T A + DAMPING^2 I) x = A^T b are solved instead.
+    Cramer's rule; where |det A| < SINGULAR_DET the damped normal equations
+    (A^T A + DAMPING^2 I) x = A^T b are solved instead.
     """
     det = a11 * a22 - a12 * a21
-    ok = np.abs(det) > SINGULAR_DET
-    if not ok.all():  # damping: det -> det(A^T A + d^2 I), rhs -> A^T b
-        d2 = DAMPING**2
-        m11, m12, m22 = a11 * a11 + a21 * a21 + d2, a11 * a12 + a21 * a22, a12 * a12 + a22 * a22 + d2
-        r1, r2 = a11 * b1 + a21 * b2, a12 * b1 + a22 * b2
-        det_m = m11 * m22 - m12 * m12
-        x1 = np.where(ok, (a22 * b1 - a12 * b2) / np.where(ok, det, 1.0), (m22 * r1 - m12 * r2) / det_m)
-        x2 = np.where(ok, (a11 * b2 - a21 * b1) / np.where(ok, det, 1.0), (m11 * r2 - m12 * r1) / det_m)
-        return x1, x2
-    inv = 1.0 / det
-    return (a22 * b1 - a12 * b2) * inv, (a11 * b2 - a21 * b1) * inv
+    if abs(det) > SINGULAR_DET:
+        return (a22 * b1 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
+    d2 = DAMPING**2
+    m11, m12, m22 = a11 * a11 + a21 * a21 + d2, a11 * a12 + a21 * a22, a12 * a12 + a22 * a22 + d2
+    r1, r2 = a11 * b1 + a21 * b2, a12 * b1 + a22 * b2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
 
 
-def steering_angle(state: LegState, params: RobotParams, V: np.ndarray, gamma_prev: np.ndarray,
-                   min_speed: float) -> np.ndarray:
-    """Eq. 11 / 15: the steering angle that turns the axle perpendicular to V.
+def steering_angle(vx: float, vy: float, gamma_prev: float, lo: float, hi: float, min_speed: float) -> float:
+    """Eq. 11 / 15: the steering angle that turns the axle perpendicular to V, whose components
+    along the heading at gamma = 0 and 90 deg are (vx, vy): tan gamma = vy / vx.
 
     Of the solutions gamma* + k pi, the one nearest the previous angle within the joint range
-    (no 180 degree flips: the wheel rate changes sign instead); where none is within the range
-    (a range narrower than pi), the range end nearer the previous angle. Where |V| < ``min_speed``
-    the previous angle is kept.
+    [lo, hi] (no 180 degree flips: the wheel rate changes sign instead); where none is within the
+    range (a range narrower than pi), the range end nearer the previous angle. Where |V| <
+    ``min_speed`` (or V is not finite) the previous angle is kept.
     """
-    gamma_prev = np.asarray(gamma_prev, float)
-    heading = param_constant(params, "heading", _heading_axes)  # (4, 3, 2): at gamma = 0 and 90 deg
-    vx, vy = (V[:, None, :] @ state.steer_rot @ heading)[:, 0].T  # V along them, in the steering body frame
-    base = np.arctan2(vy, vx)
-    near = base + np.pi * np.rint((gamma_prev - base) * (1.0 / np.pi))  # nearest solution to the previous angle
-    lo, hi = params.joint_range[:, 2, 0], params.joint_range[:, 2, 1]
-    if ((near < lo) | (near > hi)).any():  # the next one back toward the range, else the nearer range end
-        back = np.where(near > hi, near - np.pi, near + np.pi)
-        end = np.where(np.abs(lo - gamma_prev) <= np.abs(hi - gamma_prev), lo, hi)
-        inside = lambda g: (g >= lo) & (g <= hi)  # noqa: E731
-        near = np.where(inside(near), near, np.where(inside(back), back, end))
-    return np.where(np.hypot(vx, vy) < min_speed, gamma_prev, near)
+    if not math.hypot(vx, vy) >= min_speed:
+        return gamma_prev
+    base = math.atan2(vy, vx)
+    near = base + math.pi * round((gamma_prev - base) / math.pi)  # the nearest solution
+    if lo <= near <= hi:
+        return near
+    back = near - math.pi if near > hi else near + math.pi  # the next one, back toward the range
+    if lo <= back <= hi:
+        return back
+    return lo if abs(lo - gamma_prev) <= abs(hi - gamma_prev) else hi
 
 
-def _heading_axes(params: RobotParams) -> np.ndarray:
-    """Heading directions at gamma = 0 and 90 deg in the steering frame (axle x axis, axis x that), as
-    the columns of (4, 3, 2)."""
+def wheel_rate(sigma: Vec, n: Vec, V: Vec, rw: float) -> float:
+    """omega from the t row of eq. 10: rw omega (sigma x n) cancels V along t."""
+    sxn = vec3.cross(sigma, n)
+    return vec3.dot(sxn, V) / (rw * max(vec3.dot(sxn, sxn), 1e-9))
+
+
+def _leg_constants(params: RobotParams) -> list[tuple]:
+    """Per leg: rw, steering range, heading directions at gamma = 0 and 90 deg in the steering
+    frame (axle x axis, axis x that), axle terms."""
     h0 = cross(params.wheel_axis, params.steer_axis)
-    return np.stack([h0, cross(params.steer_axis, h0)], axis=-1)
-
-
-def wheel_rate(state: LegState, params: RobotParams, gamma: np.ndarray, normals: np.ndarray,
-               V: np.ndarray) -> np.ndarray:
-    """omega_i from the t row of eq. 10: rw omega_i (sigma_i x n_i) cancels V along t."""
-    sxn = cross(wheel_axle(state, params, gamma), normals)
-    return (sxn * V).sum(-1) / (params.rw * np.maximum((sxn * sxn).sum(-1), 1e-9))
+    h1 = cross(params.steer_axis, h0)
+    return list(zip(params.rw.tolist(), params.joint_range[:, 2].tolist(), map(tuple, h0.tolist()),
+                    map(tuple, h1.tolist()), _axle_terms(params)))
 
 
 def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, v: np.ndarray,
@@ -120,26 +125,40 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
     tangential part of the resulting contact velocity. ``normal_rate`` (4,), when given, asks each
     contact point to move along its normal at that speed (m/s) instead of zero: the n row of
     eq. 10 with a right-hand side, used to bring the contacts back onto one plane.
+
+    Each leg is solved in floats (:mod:`.vec3`); the arguments and the result are arrays over legs.
     """
-    n = np.asarray(normals, float)
-    points = contact_points(state, params, n)
-    base = v + cross(w, points)  # v + omega x r_i
-    # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
-    # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)
-    dc_da, dc_db = centre_jacobian(state)
-    axn = params.rw[:, None] * cross(state.axis, n)
-    Ja, Jb = dc_da - axn, dc_db - axn
-    if leg_rates is None:
-        # the n row (contact kept, or moving at normal_rate) and the wheelbase row (eq. 12: x_dot = j_i . q_dot)
-        rhs_n = -(n * base).sum(-1)
-        if normal_rate is not None:
-            rhs_n = rhs_n + np.asarray(normal_rate, float)
-        a_dot, b_dot = solve_leg_rates((n * Ja).sum(-1), (n * Jb).sum(-1), dc_da[:, 0], dc_db[:, 0],
-                                       rhs_n, np.asarray(x_dot, float))
-    else:
-        a_dot, b_dot = np.asarray(leg_rates, float).T
-    V = base + a_dot[:, None] * Ja + b_dot[:, None] * Jb
-    V = V - (V * n).sum(-1)[:, None] * n  # tangential part (zero normal part when solved)
-    gamma = steering_angle(state, params, V, gamma_prev, min_speed)
-    omega = wheel_rate(state, params, gamma, n, V)
-    return LegRates(a_dot, b_dot, omega, gamma, V)
+    consts = param_constant(params, "inverse_velocity", _leg_constants)
+    v, w = tuple(np.asarray(v, float).tolist()), tuple(np.asarray(w, float).tolist())
+    normals = np.asarray(normals, float).tolist()
+    steer = state.steer_rot.tolist()
+    x_dot = [0.0] * 4 if x_dot is None else np.asarray(x_dot, float).tolist()
+    held = None if leg_rates is None else np.asarray(leg_rates, float).tolist()
+    rate_n = [0.0] * 4 if normal_rate is None else np.asarray(normal_rate, float).tolist()
+    g_prev = np.asarray(gamma_prev, float).tolist()
+    out = []
+    for i, (axis, hip, knee, centre) in enumerate(zip(state.axis.tolist(), state.hip.tolist(), state.knee.tolist(),
+                                                      state.centre.tolist())):
+        rw, (lo, hi), h0, h1, axle = consts[i]
+        n = normals[i]
+        point = vec3.axpy(-rw, n, centre)  # P = C - rw n (the spherical wheel)
+        base = vec3.add(v, vec3.cross(w, point))  # v + omega x r_i
+        # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
+        # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)
+        dc_da, dc_db = leg_centre_jacobian(axis, hip, knee, centre)
+        axn = vec3.scale(vec3.cross(axis, n), rw)
+        Ja, Jb = vec3.sub(dc_da, axn), vec3.sub(dc_db, axn)
+        if held is None:
+            # the n row (contact kept, or moving at normal_rate) and the wheelbase row (eq. 12: x_dot = j_i . q_dot)
+            a_dot, b_dot = solve_leg_rates(vec3.dot(n, Ja), vec3.dot(n, Jb), dc_da[0], dc_db[0],
+                                           rate_n[i] - vec3.dot(n, base), x_dot[i])
+        else:
+            a_dot, b_dot = held[i]
+        V = vec3.axpy(a_dot, Ja, vec3.axpy(b_dot, Jb, base))
+        V = vec3.axpy(-vec3.dot(V, n), n, V)  # tangential part (zero normal part when solved)
+        Vs = vec3.tmatvec(steer[i], V)  # in the steering body frame, before gamma
+        gamma = steering_angle(vec3.dot(Vs, h0), vec3.dot(Vs, h1), g_prev[i], lo, hi, min_speed)
+        omega = wheel_rate(leg_axle(steer[i], axle, gamma), n, V, rw)
+        out.append((a_dot, b_dot, omega, gamma) + V)
+    a = np.array(out)
+    return LegRates(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4:])

@@ -18,6 +18,9 @@ import math
 
 import numpy as np
 
+from . import vec3
+from .vec3 import Mat, Vec
+
 LEGS = ("fl", "fr", "rl", "rr")
 JOINTS = ("alpha", "beta", "gamma", "omega")
 
@@ -191,18 +194,27 @@ def param_constant(params: RobotParams, name: str, make):
     return hit[1]
 
 
-def _axle_terms(params: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The wheel axis x, k x x and k (k . x) for the steering axis k: Rodrigues on the axle vector."""
+def _axle_terms(params: RobotParams) -> list[tuple[Vec, Vec, Vec]]:
+    """Per leg, the wheel axis x, k x x and k (k . x) for the steering axis k: Rodrigues on the axle vector."""
     k, x = params.steer_axis, params.wheel_axis
-    return x, cross(k, x), k * np.sum(k * x, axis=-1, keepdims=True)
+    kkx = k * np.sum(k * x, axis=-1, keepdims=True)
+    return [tuple(map(tuple, t)) for t in zip(x.tolist(), cross(k, x).tolist(), kkx.tolist())]
+
+
+def leg_axle(steer_rot: Mat, terms: tuple[Vec, Vec, Vec], gamma: float) -> Vec:
+    """One leg's axle unit vector sigma in R after steering by gamma, from its steering body's
+    orientation (rows) and :func:`_axle_terms`."""
+    x, kx, kkx = terms
+    c, s = math.cos(gamma), math.sin(gamma)
+    return vec3.matvec(steer_rot, (x[0] * c + kx[0] * s + kkx[0] * (1.0 - c), x[1] * c + kx[1] * s + kkx[1] * (1.0 - c),
+                                   x[2] * c + kx[2] * s + kkx[2] * (1.0 - c)))
 
 
 def wheel_axle(state: LegState, params: RobotParams, gamma: np.ndarray) -> np.ndarray:
-    """Axle unit vectors sigma_i in R after steering by gamma (rotation about mu_i)."""
-    x, kx, kkx = param_constant(params, "axle", _axle_terms)
-    g = np.asarray(gamma, float)[..., None]
-    c = np.cos(g)
-    return _apply(state.steer_rot, x * c + kx * np.sin(g) + kkx * (1.0 - c))
+    """Axle unit vectors sigma_i in R after steering by gamma (rotation about mu_i), (4, 3)."""
+    terms = param_constant(params, "axle", _axle_terms)
+    rots, g = state.steer_rot.tolist(), np.asarray(gamma, float).tolist()
+    return np.array([leg_axle(rots[i], terms[i], g[i]) for i in range(len(g))])
 
 
 def contact_points(state: LegState, params: RobotParams, normals: np.ndarray) -> np.ndarray:

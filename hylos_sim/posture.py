@@ -73,7 +73,7 @@ def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float
 
 def measure_posture(params: RobotParams, legs: LegState, normals: np.ndarray, phi: float, psi: float) -> tuple[Posture, np.ndarray]:
     points = contact_points(legs, params, normals)
-    return Posture(phi, psi, float(-points[:, 2].mean()), points[:, 0].copy()), points
+    return Posture(phi, psi, -sum(points[:, 2].tolist()) / len(points), points[:, 0].copy()), points
 
 
 def plane_residual(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -115,9 +115,9 @@ def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: floa
     the platform's x axis projects to e = T[:2, 0].
     """
     tilt = tilt_matrix(phi, psi)
-    gap_r = centre_of_mass(params, legs) - points.sum(axis=0) * (1.0 / len(points))
-    e = tilt[:2, 0]
-    gap = (tilt[:2] @ gap_r) @ e / max(e @ e, 1e-9)
+    gx, gy = (tilt[:2] @ (centre_of_mass(params, legs) - points.sum(axis=0) * (1.0 / len(points)))).tolist()
+    ex, ey = tilt[0, 0], tilt[1, 0]
+    gap = (gx * ex + gy * ey) / max(ex * ex + ey * ey, 1e-9)
     return gap / (1.0 - _moving_fraction(params))
 
 
@@ -158,7 +158,7 @@ def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) 
 def desired_posture(params: RobotParams, legs: LegState, points: np.ndarray, posture: Posture,
                     height: float, x_nominal: np.ndarray, mode: str) -> Posture:
     """p_d: level platform, the set height, wheelbases from the ``paper`` or ``stability`` rule."""
-    current = float((posture.x - x_nominal).sum()) / len(x_nominal)
+    current = (sum(posture.x.tolist()) - sum(x_nominal.tolist())) / len(x_nominal)
     if mode == "paper":
         shift = current + com_shift(params, legs, points, posture.phi, posture.psi)
     else:

@@ -131,11 +131,11 @@ class Encoders:
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         """(4, 3) alpha, beta, gamma per leg."""
-        q = d.sensordata[idx.encoder].reshape(4, 4)[:, :3].copy()
+        q = d.sensordata[idx.encoder.reshape(4, 4)[:, :3]]
         if self.cfg.noise > 0:
             q += self.cfg.noise * self.rng.standard_normal(q.shape)
         if self.cfg.resolution > 0:
-            q = np.round(q / self.cfg.resolution) * self.cfg.resolution
+            q = np.rint(q * (1.0 / self.cfg.resolution)) * self.cfg.resolution
         return q
 
 

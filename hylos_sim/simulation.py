@@ -34,7 +34,8 @@ _MODEL_CACHE: dict[str, tuple] = {}
 TIPOVER_DEG = 60.0  # platform roll or pitch beyond which the run is a tipover
 FOOTPRINT_MARGIN = 0.5  # m: the path must stay this far inside the terrain's edge
 WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-            mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)
+            mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA,
+            mujoco.mjtWarning.mjWARN_BADCTRL)
 
 
 def _terrain_and_model(sc: Scenario):
@@ -189,25 +190,32 @@ class Simulation:
             mujoco.mj_step(m, d, nstep=before)
         self._apply(out.targets.ravel())
         mujoco.mj_step(m, d, nstep=after)
+        # before reading the probes: MuJoCo resets the state (and its clock) on a divergence
+        self._check_warnings(start + (before + after) * m.opt.timestep)
         times, samples = self._probes.read(d)
         if abs(times[0] - start) > 0.25 * m.opt.timestep:
             raise SimulationError(f"probe samples off the sample grid: first at {times[0]:.6f} s, tick at {start:.6f} s", start)
         self.truth.append(times, samples)
         self.sensors.feed(*self._probes.platform_motion(samples[1:]))  # the first is the state read at the tick
         self.tick += 1
-        self._check()
+        self._check_tipover()
         return self.tick < self.n_ticks
 
-    def _check(self) -> None:
-        d = self.data
-        counts = d.warning.number[self._warning_index]
-        if np.any(counts > self._warnings):
+    def _check_warnings(self, t_end: float) -> None:
+        """Stop on MuJoCo's instability warnings.
+
+        MuJoCo checks qpos, qvel, qacc and ctrl at every step: a NaN or a divergence (from the
+        physics or from a target) raises its warning, and it resets the state (a bad ctrl is zeroed),
+        so the warning is what to watch.
+        """
+        counts = self.data.warning.number[self._warning_index]
+        if (counts > self._warnings).any():
             w = WARNINGS[int(np.argmax(counts > self._warnings))]
             self._warnings = counts
-            raise SimulationError(f"MuJoCo warning {w.name} (instability)", self.time)
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            raise SimulationError("NaN in the state", self.time)
-        cos_tilt = d.xmat[self.idx.platform, 8]  # R[2, 2]: the platform z axis against the vertical
+            raise SimulationError(f"MuJoCo warning {w.name} (instability)", t_end)
+
+    def _check_tipover(self) -> None:
+        cos_tilt = self.data.xmat[self.idx.platform, 8]  # R[2, 2]: the platform z axis against the vertical
         if cos_tilt < self._cos_tipover:
             tilt = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
             raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)

@@ -15,7 +15,9 @@ import numpy as np
 
 
 def wrap_angle(a):
-    """Angle(s) wrapped to [-pi, pi)."""
+    """Angle(s) wrapped to [-pi, pi): a float stays a float, arrays are wrapped elementwise."""
+    if isinstance(a, float):
+        return (a + math.pi) % (2 * math.pi) - math.pi
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -29,7 +31,8 @@ def tracking_error(u: np.ndarray, u_d: np.ndarray) -> np.ndarray:
     """Delta zeta = R_theta^T (u_d - u) of eq. 22, the heading error wrapped."""
     du = np.asarray(u_d, float) - np.asarray(u, float)
     c, s = math.cos(u[2]), math.sin(u[2])
-    return np.array([c * du[0] + s * du[1], c * du[1] - s * du[0], (du[2] + math.pi) % (2 * math.pi) - math.pi])
+    dx, dy, dth = du.tolist()
+    return np.array([c * dx + s * dy, c * dy - s * dx, wrap_angle(dth)])
 
 
 def trajectory_feedback(u: np.ndarray, u_d: np.ndarray, u_d_dot: np.ndarray, kt: np.ndarray,

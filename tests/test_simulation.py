@@ -101,3 +101,32 @@ def test_the_controller_never_sees_mujoco():
         assert "mujoco" not in imported, name
         text = (pkg / name).read_text()
         assert "MjData" not in text and ".data." not in text, name
+
+
+def test_a_diverging_command_stops_the_run_with_mujocos_warning():
+    """A NaN target makes MuJoCo warn (and zero it): the run stops after that tick, the logs before it kept
+    (the diverging tick's samples are not: MuJoCo may have reset its state)."""
+    sim = Simulation.from_file(FLAT, {"run.duration": 2.0})
+    step = sim.controller.step
+
+    def broken(meas):
+        out = step(meas)
+        if len(sim.ticks) == 5:
+            out.targets[0, 3] = np.nan
+        return out
+
+    sim.controller.step = broken
+    result = sim.run()
+    assert isinstance(result.error, SimulationError) and "instability" in str(result.error)
+    assert result.error.time == pytest.approx(0.6, abs=1e-9) and len(sim.ticks) == 6
+    assert sim.truth.n == 50 and np.isfinite(result.metrics["distance_m"])
+
+
+def test_a_nan_in_the_state_stops_the_run():
+    sim = Simulation.from_file(FLAT, {"run.duration": 2.0})
+    for _ in range(3):
+        sim.step_control()
+    sim.data.qvel[0] = np.nan
+    with pytest.raises(SimulationError, match="BADQVEL") as err:
+        sim.step_control()
+    assert err.value.time == pytest.approx(0.4)  # the tick's end, not the clock MuJoCo reset
