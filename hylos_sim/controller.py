@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import vec3
 from .inverse_velocity import inverse_velocity
 from .kinematics import RobotParams, decoupling_matrix, ground_angles, leg_kinematics, wheel_axle
 from .paths import ReferencePath
@@ -65,6 +66,7 @@ class PaperController:
         self.x_nominal = home.centre[:, 0].copy()
         self.height = cfg.height if cfg.height is not None else float(-(home.centre[:, 2] - params.rw).mean())
         self.kp = np.asarray(cfg.kp, float)
+        self._kp = self.kp.tolist()
         self.kt = np.asarray(cfg.kt, float)
         self._limits = params.speed_limit[:, [0, 1, 3]].tolist()  # alpha, beta, omega per leg
         self._steer_limit = params.speed_limit[:, 2].tolist()
@@ -88,19 +90,22 @@ class PaperController:
         tilt = tilt_matrix(meas.phi, meas.psi)
         vx, vy, theta_dot = vt.tolist()
         if cfg.posture:
-            p_dot = self.kp * (desired.vector() - posture.vector())  # eq. 19
+            # eq. 19: p_dot = Kp (p_d - p), p = (phi, psi, zg, x_1..x_4)
+            error = [desired.phi - posture.phi, desired.psi - posture.psi, desired.zg - posture.zg]
+            error += (desired.x - posture.x).tolist()
+            p_dot = [k * e for k, e in zip(self._kp, error)]
             if cfg.feedforward_slope:
-                p_dot[:2] += self._slope_rate(normals[0], tilt)
-            rates = np.array([p_dot[0], p_dot[1], theta_dot])
-            v = tilt.T @ np.array([vx, vy, p_dot[2]])  # zg_dot ~ v_z (eq. 20)
+                p_dot[0], p_dot[1] = np.add(p_dot[:2], self._slope_rate(normals[0], tilt)).tolist()
+            rates = (p_dot[0], p_dot[1], theta_dot)
+            v = vec3.tmatvec(tilt.tolist(), (vx, vy, p_dot[2]))  # zg_dot ~ v_z (eq. 20)
             x_dot, leg_rates = p_dot[3:], None
             normal_rate = self._contact_keeping(points, normals, meas.forces)
         else:
-            rates = np.array([0.0, 0.0, theta_dot])
-            v = tilt.T @ np.array([vx, vy, 0.0])
+            rates = (0.0, 0.0, theta_dot)
+            v = vec3.tmatvec(tilt.tolist(), (vx, vy, 0.0))
             hold = cfg.hold_gain * (p.home - np.stack([meas.alpha, meas.beta], -1))
             x_dot, leg_rates, normal_rate = None, hold, None
-        w = decoupling_matrix(meas.phi, meas.psi) @ rates  # eq. 17-18, 24
+        w = vec3.matvec(decoupling_matrix(meas.phi, meas.psi).tolist(), rates)  # eq. 17-18, 24
         sol = inverse_velocity(p, legs, normals, v, w, x_dot, self.gamma_target, cfg.min_contact_speed, leg_rates,
                                normal_rate)
         self.gamma_target = sol.gamma

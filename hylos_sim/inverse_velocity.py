@@ -106,12 +106,18 @@ def wheel_rate(sigma: Vec, n: Vec, V: Vec, rw: float) -> float:
 
 
 def _leg_constants(params: RobotParams) -> list[tuple]:
-    """Per leg: rw, steering range, heading directions at gamma = 0 and 90 deg in the steering
-    frame (axle x axis, axis x that), axle terms."""
+    """Per leg: hip and knee axis, hip position, rw, steering range, heading directions at gamma = 0
+    and 90 deg in the steering frame (axle x axis, axis x that), axle terms."""
     h0 = cross(params.wheel_axis, params.steer_axis)
     h1 = cross(params.steer_axis, h0)
-    return list(zip(params.rw.tolist(), params.joint_range[:, 2].tolist(), map(tuple, h0.tolist()),
-                    map(tuple, h1.tolist()), _axle_terms(params)))
+    return list(zip(map(tuple, params.axis.tolist()), map(tuple, params.hip.tolist()), params.rw.tolist(),
+                    params.joint_range[:, 2].tolist(), map(tuple, h0.tolist()), map(tuple, h1.tolist()),
+                    _axle_terms(params)))
+
+
+def _floats(x) -> list:
+    """Floats (nested lists) of an array; a sequence (of floats) as it is."""
+    return x.tolist() if isinstance(x, np.ndarray) else x
 
 
 def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, v: np.ndarray,
@@ -129,33 +135,39 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
     Each leg is solved in floats (:mod:`.vec3`); the arguments and the result are arrays over legs.
     """
     consts = param_constant(params, "inverse_velocity", _leg_constants)
-    v, w = tuple(np.asarray(v, float).tolist()), tuple(np.asarray(w, float).tolist())
-    normals = np.asarray(normals, float).tolist()
+    v, w = _floats(v), _floats(w)
+    normals = _floats(normals)
     steer = state.steer_rot.tolist()
-    x_dot = [0.0] * 4 if x_dot is None else np.asarray(x_dot, float).tolist()
-    held = None if leg_rates is None else np.asarray(leg_rates, float).tolist()
-    rate_n = [0.0] * 4 if normal_rate is None else np.asarray(normal_rate, float).tolist()
-    g_prev = np.asarray(gamma_prev, float).tolist()
+    x_dot = [0.0] * 4 if x_dot is None else _floats(x_dot)
+    held = None if leg_rates is None else _floats(leg_rates)
+    rate_n = [0.0] * 4 if normal_rate is None else _floats(normal_rate)
+    g_prev = _floats(gamma_prev)
     out = []
-    for i, (axis, hip, knee, centre) in enumerate(zip(state.axis.tolist(), state.hip.tolist(), state.knee.tolist(),
-                                                      state.centre.tolist())):
-        rw, (lo, hi), h0, h1, axle = consts[i]
+    if state.axis is not params.axis or state.hip is not params.hip:
+        raise ValueError("the leg state is not of these parameters")
+    wx, wy, wz = w
+    for i, (knee, centre) in enumerate(zip(state.knee.tolist(), state.centre.tolist())):
+        (ax, ay, az), hip, rw, (lo, hi), h0, h1, axle = consts[i]
         n = normals[i]
-        point = vec3.axpy(-rw, n, centre)  # P = C - rw n (the spherical wheel)
-        base = vec3.add(v, vec3.cross(w, point))  # v + omega x r_i
+        nx, ny, nz = n
+        # P = C - rw n (the spherical wheel); base = v + omega x P
+        px, py, pz = centre[0] - rw * nx, centre[1] - rw * ny, centre[2] - rw * nz
+        bx, by, bz = v[0] + wy * pz - wz * py, v[1] + wz * px - wx * pz, v[2] + wx * py - wy * px
         # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
         # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)
-        dc_da, dc_db = leg_centre_jacobian(axis, hip, knee, centre)
-        axn = vec3.scale(vec3.cross(axis, n), rw)
-        Ja, Jb = vec3.sub(dc_da, axn), vec3.sub(dc_db, axn)
+        (dax, day, daz), (dbx, dby, dbz) = leg_centre_jacobian(consts[i][0], hip, knee, centre)
+        ux, uy, uz = rw * (ay * nz - az * ny), rw * (az * nx - ax * nz), rw * (ax * ny - ay * nx)
+        jax, jay, jaz, jbx, jby, jbz = dax - ux, day - uy, daz - uz, dbx - ux, dby - uy, dbz - uz
         if held is None:
             # the n row (contact kept, or moving at normal_rate) and the wheelbase row (eq. 12: x_dot = j_i . q_dot)
-            a_dot, b_dot = solve_leg_rates(vec3.dot(n, Ja), vec3.dot(n, Jb), dc_da[0], dc_db[0],
-                                           rate_n[i] - vec3.dot(n, base), x_dot[i])
+            a_dot, b_dot = solve_leg_rates(nx * jax + ny * jay + nz * jaz, nx * jbx + ny * jby + nz * jbz, dax, dbx,
+                                           rate_n[i] - (nx * bx + ny * by + nz * bz), x_dot[i])
         else:
             a_dot, b_dot = held[i]
-        V = vec3.axpy(a_dot, Ja, vec3.axpy(b_dot, Jb, base))
-        V = vec3.axpy(-vec3.dot(V, n), n, V)  # tangential part (zero normal part when solved)
+        # V = base + alpha_dot Ja + beta_dot Jb, tangential part (zero normal part when solved)
+        Vx, Vy, Vz = bx + a_dot * jax + b_dot * jbx, by + a_dot * jay + b_dot * jby, bz + a_dot * jaz + b_dot * jbz
+        vn = Vx * nx + Vy * ny + Vz * nz
+        V = (Vx - vn * nx, Vy - vn * ny, Vz - vn * nz)
         Vs = vec3.tmatvec(steer[i], V)  # in the steering body frame, before gamma
         gamma = steering_angle(vec3.dot(Vs, h0), vec3.dot(Vs, h1), g_prev[i], lo, hi, min_speed)
         omega = wheel_rate(leg_axle(steer[i], axle, gamma), n, V, rw)

@@ -261,33 +261,64 @@ def locomotion_matrix(points: np.ndarray, frames: np.ndarray | None = None) -> n
     return L
 
 
+def least_eigenvector(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float) -> Vec:
+    """Unit eigenvector of the smallest eigenvalue of the symmetric 3 x 3 matrix [[a00, a01, a02], ...].
+
+    Closed form (Smith 1961: the eigenvalues of A = q I + p B from the cosine of (acos(det B / 2) + 2 pi k) / 3),
+    then the eigenvector as the largest cross product of two rows of A - lambda I. Accurate where the
+    smallest eigenvalue is apart from the others (a plane through points that span it); (0, 0, 1)
+    for a multiple of the identity.
+    """
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = math.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0)
+    if p == 0.0:
+        return (0.0, 0.0, 1.0)
+    det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+    r = min(1.0, max(-1.0, det / (2.0 * p**3)))
+    lam = q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
+    rows = ((a00 - lam, a01, a02), (a01, a11 - lam, a12), (a02, a12, a22 - lam))
+    cands = (vec3.cross(rows[0], rows[1]), vec3.cross(rows[0], rows[2]), vec3.cross(rows[1], rows[2]))
+    best = max(cands, key=lambda c: vec3.dot(c, c))
+    return vec3.scale(best, 1.0 / math.sqrt(vec3.dot(best, best)))
+
+
 def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
-    """Unit normal of the least-squares plane through ``points`` (k, 3) (Sec. III-D, Fig. 2).
+    """Unit normal of the least-squares plane through ``points`` (k, 3) (Sec. III-D, Fig. 2): the
+    direction of least spread of the points about their centre.
 
     Oriented so that n . up > 0 (``up`` defaults to +z of the points' frame).
     """
-    p = np.asarray(points, float)
-    centred = p - p.sum(axis=0) * (1.0 / len(p))
-    n = np.linalg.eigh(centred.T @ centred)[1][:, 0]  # smallest principal direction
-    flip = n[2] < 0 if up is None else n @ np.asarray(up, float) < 0
-    return -n if flip else n
+    pts = np.asarray(points, float).tolist()
+    k = len(pts)
+    sx = sy = sz = sxx = sxy = sxz = syy = syz = szz = 0.0
+    for x, y, z in pts:
+        sx, sy, sz = sx + x, sy + y, sz + z
+        sxx, sxy, sxz, syy, syz, szz = sxx + x * x, sxy + x * y, sxz + x * z, syy + y * y, syz + y * z, szz + z * z
+    mx, my, mz = sx / k, sy / k, sz / k  # the scatter about the centre: sum p p^T - k m m^T
+    n = least_eigenvector(sxx - sx * mx, sxy - sx * my, sxz - sx * mz, syy - sy * my, syz - sy * mz, szz - sz * mz)
+    flip = n[2] < 0 if up is None else vec3.dot(n, tuple(np.asarray(up, float).tolist())) < 0
+    return -np.array(n) if flip else np.array(n)
 
 
-def _link_moments(params: RobotParams) -> np.ndarray:
-    """m_k c_k of each link (thigh, shank, wheel assembly) in its own frame, (4, 3, 3)."""
-    return params.link_mass[..., None] * params.link_com
+def _mass_terms(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """m_k c_k of each link (thigh, shank, wheel assembly) of every leg in its own frame, stacked
+    link after link (12, 3, 1); and the platform's and the hips' part of sum m r (3,)."""
+    mc = params.link_mass[..., None] * params.link_com  # (4, 3 links, 3)
+    fixed = params.platform_mass * params.platform_com + params.link_mass[:, 0] @ params.hip
+    return mc.transpose(1, 0, 2).reshape(-1, 3, 1), fixed
 
 
 def centre_of_mass(params: RobotParams, state: LegState) -> np.ndarray:
     """The whole robot's centre of mass in R at this leg configuration.
 
-    sum_k m_k (o_k + R_k c_k) over the platform and each leg's thigh, shank and wheel assembly,
+    sum_k m_k (o_k + R_k c_k) / M over the platform and each leg's thigh, shank and wheel assembly,
     with o_k the link frame's origin (hip, knee, wheel centre) and c_k its local centre of mass.
     """
-    m, mc = params.link_mass, param_constant(params, "link_moments", _link_moments)
-    origins = m[:, 0, None] * state.hip + m[:, 1, None] * state.knee + m[:, 2, None] * state.centre
-    offsets = _apply(state.thigh_rot, mc[:, 0]) + _apply(state.shank_rot, mc[:, 1]) + _apply(state.steer_rot, mc[:, 2])
-    total = params.platform_mass * params.platform_com + (origins + offsets).sum(axis=0)
+    mc, fixed = param_constant(params, "mass_terms", _mass_terms)
+    m = params.link_mass
+    offsets = np.concatenate([state.thigh_rot, state.shank_rot, state.steer_rot]) @ mc  # (12, 3, 1)
+    total = fixed + m[:, 1] @ state.knee + m[:, 2] @ state.centre + offsets.sum(axis=0)[:, 0]
     return total / params.total_mass
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import vec3
 from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, contact_points, cross, param_constant
 
 SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
@@ -60,7 +61,7 @@ def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float
     13-15 deg from the normal on a 15 deg side slope, tests/test_options.py).
     """
     n = average_plane_normal(legs.centre)  # legs hang below: +z of R is up
-    normals = np.repeat(n[None], len(legs.centre), axis=0)
+    normals = np.array([n] * len(legs.centre))
     if mode == "per_wheel" and forces is not None and sigma is not None:
         t = cross(sigma, normals)
         t /= np.linalg.norm(t, axis=1, keepdims=True)
@@ -114,9 +115,10 @@ def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: floa
     With the tilt T = Ry(psi) Rx(phi), the horizontal projection of a vector r of R is (T r)[:2];
     the platform's x axis projects to e = T[:2, 0].
     """
-    tilt = tilt_matrix(phi, psi)
-    gx, gy = (tilt[:2] @ (centre_of_mass(params, legs) - points.sum(axis=0) * (1.0 / len(points)))).tolist()
-    ex, ey = tilt[0, 0], tilt[1, 0]
+    (t0, t1, _) = tilt_matrix(phi, psi).tolist()
+    r = (centre_of_mass(params, legs) - points.sum(axis=0) * (1.0 / len(points))).tolist()
+    gx, gy = vec3.dot(t0, r), vec3.dot(t1, r)  # the gap projected on the horizontal
+    ex, ey = t0[0], t1[0]
     gap = (gx * ex + gy * ey) / max(ex * ex + ey * ey, 1e-9)
     return gap / (1.0 - _moving_fraction(params))
 

@@ -79,6 +79,7 @@ class Inclinometer:
         self._g = np.array([0.0, 0.0, GRAVITY])
         self._weights: dict[int, np.ndarray] = {}  # filter weights per number of samples
         self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
+        self._bias, self._noise = [math.radians(b) for b in cfg.bias_deg], math.radians(cfg.noise_deg)
 
     def feed(self, v: np.ndarray, R: np.ndarray) -> None:
         """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
@@ -119,9 +120,8 @@ class Inclinometer:
             phi, psi = tilt_from_specific_force(self.filtered)
         if self._still:
             return phi, psi
-        bias = np.radians(self.cfg.bias_deg)
-        noise = np.radians(self.cfg.noise_deg) * self.rng.standard_normal(2)
-        return phi + bias[0] + noise[0], psi + bias[1] + noise[1]
+        n_phi, n_psi = (self._noise * self.rng.standard_normal(2)).tolist()
+        return phi + self._bias[0] + n_phi, psi + self._bias[1] + n_psi
 
 
 class Encoders:

@@ -158,6 +158,7 @@ class Simulation:
         self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
         self._warning_index = np.array([int(w) for w in WARNINGS])
+        self._warning_counts = self.data.warning.number  # a view: MuJoCo counts into it
         self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
 
     @classmethod
@@ -208,7 +209,7 @@ class Simulation:
         physics or from a target) raises its warning, and it resets the state (a bad ctrl is zeroed),
         so the warning is what to watch.
         """
-        counts = self.data.warning.number[self._warning_index]
+        counts = self._warning_counts[self._warning_index]
         if (counts > self._warnings).any():
             w = WARNINGS[int(np.argmax(counts > self._warnings))]
             self._warnings = counts

@@ -132,3 +132,15 @@ def test_centre_of_mass_matches_mujoco(flat_model, params, seed):
     R, G = d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]
     com = centre_of_mass(params, leg_kinematics(params, a, b))
     np.testing.assert_allclose(G + R @ com, d.subtree_com[idx.platform], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_average_plane_normal_is_the_least_principal_direction(seed):
+    """The closed-form eigenvector against LAPACK's, for twisted (non-planar) wheel centres."""
+    rng = np.random.default_rng(seed)
+    pts = np.array([[0.4, 0.3, 0.0], [0.4, -0.3, 0.0], [-0.4, 0.3, 0.0], [-0.4, -0.3, 0.0]])
+    pts += rng.normal(scale=[0.05, 0.05, 0.03], size=(4, 3))
+    pts = pts @ attitude(*rng.uniform(-0.5, 0.5, 3)).T
+    c = pts - pts.mean(axis=0)
+    ref = np.linalg.eigh(c.T @ c)[1][:, 0]
+    np.testing.assert_allclose(average_plane_normal(pts), ref * np.sign(ref[2]), atol=1e-12)
