@@ -1,8 +1,17 @@
-"""Physics speed per terrain, and the closed loop's real-time factor next to bare mj_step.
+"""Physics speed per terrain, and the closed loop's cost next to bare mj_step on the same run.
 
 Prints ratios measured in this one run (the machine is shared: compare within a run, not across).
 
-    python benchmarks/bench_loop.py [--seconds 20]
+    python benchmarks/bench_loop.py [--seconds 20] [--scenario paper_slopes]
+
+The closed loop (sensors, controller, ground-truth log; no recording) is compared with bare
+``mj_step`` doing the same physics: the run is cut into 1 s chunks; each chunk runs the loop,
+then goes back to the MuJoCo state at the chunk's start and replays the targets the loop wrote,
+with ``mj_step(nstep=...)`` alone, and times both on this thread's CPU clock. Both halves of a
+pair integrate the same trajectory (MuJoCo is deterministic), so their ratio is the software's
+share and nothing else; pairing them a few milliseconds apart makes the ratio robust to the
+machine's other load, which moves single timings by tens of per cent. The median over the
+chunks is the figure (target: at least 0.9).
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from hylos_sim import Simulation
 from hylos_sim.scenario import SCENARIO_DIR
 
 TERRAINS = ["flat", "paper_course", "irregular", "uphill_15", "side_slope_15", "steps", "obstacles"]
+CHUNK_TICKS = 10  # 1 s at the paper's 10 Hz
 
 
 def bare_rate(sim: Simulation, steps: int) -> float:
@@ -29,9 +39,47 @@ def bare_rate(sim: Simulation, steps: int) -> float:
     return (steps // n) * n / (time.perf_counter() - t0)
 
 
+def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per chunk of the run: CPU seconds of the closed loop, of bare mj_step replaying its targets and of
+    bare mj_step with zero targets (the robot brakes and stands), and the solver iterations a step of the
+    last two."""
+    m, d = sim.model, sim.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION  # time, state, warm start, ctrl, probe histories
+    start, end = (np.empty(mujoco.mj_stateSize(m, spec)) for _ in range(2))
+    n = sim.scenario.run.steps_per_control
+    loop, bare, parked, it_bare, it_parked = [], [], [], [], []
+    while sim.tick < sim.n_ticks:
+        mujoco.mj_getState(m, d, start, spec)
+        first = sim.tick
+        t0 = time.thread_time()
+        for _ in range(CHUNK_TICKS):
+            if not sim.step_control():
+                break
+        loop.append(time.thread_time() - t0)
+        targets = sim.ticks.targets[first: sim.tick]
+        mujoco.mj_getState(m, d, end, spec)
+        mujoco.mj_setState(m, d, start, spec)
+        t0 = time.thread_time()
+        for tg in targets:
+            d.ctrl[sim.idx.ctrl] = tg
+            mujoco.mj_step(m, d, nstep=n)
+        bare.append(time.thread_time() - t0)
+        it_bare.append(d.solver_niter[0])
+        mujoco.mj_setState(m, d, start, spec)
+        d.ctrl[:] = 0.0
+        t0 = time.thread_time()
+        for _ in targets:
+            mujoco.mj_step(m, d, nstep=n)
+        parked.append(time.thread_time() - t0)
+        it_parked.append(d.solver_niter[0])
+        mujoco.mj_setState(m, d, end, spec)  # the loop goes on from its own state
+    return tuple(np.array(a, float) for a in (loop, bare, parked, it_bare, it_parked))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per measurement")
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per terrain in the physics table")
+    ap.add_argument("--scenario", default="paper_slopes", help="scenario of the closed-loop comparison (whole run)")
     args = ap.parse_args()
     base = SCENARIO_DIR / "flat_line.toml"
     print(f"bare mj_step per terrain (physics_dt 1 ms, {args.seconds:g} s simulated, robot driving the path):")
@@ -43,74 +91,38 @@ def main() -> None:
         rate = bare_rate(sim, int(args.seconds / sim.scenario.run.physics_dt))
         print(f"  {name:<15} {sim.model.hfield_nrow[0] * sim.model.hfield_ncol[0]:>8} {rate:>9.0f} {rate * sim.scenario.run.physics_dt:>11.1f}x")
 
-    print("\nclosed loop (sensors + controller + ground truth, no recording) vs bare mj_step, interleaved:")
-    print("  each 1 s chunk is run twice from the same MuJoCo state: bare mj_step, then the closed loop")
-    sc = SCENARIO_DIR / "paper_slopes.toml"
-    loop = Simulation.from_file(sc, {"run.duration": args.seconds})
-    m, d = loop.model, loop.data
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.zeros(mujoco.mj_stateSize(m, spec))
-    ticks = int(loop.scenario.run.control_rate)
-    n = loop.scenario.run.steps_per_control
-    bare_t = loop_t = bare_w = loop_w = 0.0
-    while loop.tick < loop.n_ticks:
-        mujoco.mj_getState(m, d, state, spec)
-        w0, t0 = time.perf_counter(), time.thread_time()
-        for _ in range(ticks):
-            mujoco.mj_step(m, d, nstep=n)
-        bare_t += time.thread_time() - t0
-        bare_w += time.perf_counter() - w0
-        mujoco.mj_setState(m, d, state, spec)
-        w0, t0 = time.perf_counter(), time.thread_time()
-        for _ in range(ticks):
-            if not loop.step_control():
-                break
-        loop_t += time.thread_time() - t0
-        loop_w += time.perf_counter() - w0
-    print(f"  paper_slopes {args.seconds:g} s, CPU time of this thread: bare mj_step {args.seconds / bare_t:.1f}x real time, "
-          f"closed loop {args.seconds / loop_t:.1f}x, ratio {bare_t / loop_t:.2f}")
-    print(f"  (wall time, which the machine's other load moves: bare {args.seconds / bare_w:.1f}x, "
-          f"closed loop {args.seconds / loop_w:.1f}x, ratio {bare_w / loop_w:.2f})")
+    sc = SCENARIO_DIR / f"{args.scenario}.toml"
+    sim = Simulation.from_file(sc)
+    duration = sim.scenario.run.duration
+    loop, bare, parked, it_bare, it_parked = paired_chunks(sim)
+    ratio = bare / loop
+    q1, med, q3 = np.percentile(ratio, [25, 50, 75])
+    ticks = sim.n_ticks
+    print("\nclosed loop (sensors + controller + ground truth, no recording) against bare mj_step on the same run:")
+    print(f"  {args.scenario}, {duration:g} s in {len(ratio)} chunks of {CHUNK_TICKS} ticks; each chunk: the loop, then bare")
+    print("  mj_step replaying the loop's targets from the chunk's start state (the same trajectory)")
+    print(f"  bare / closed loop, median of the chunks: {med:.3f} (quartiles {q1:.3f}-{q3:.3f}; target 0.9)")
+    print(f"  summed over the run: {bare.sum() / loop.sum():.3f} (this one moves with the machine's other load)")
+    print(f"  per tick, median: bare physics {np.median(bare) / CHUNK_TICKS * 1e6:.0f} us, the rest of the loop "
+          f"{np.median(loop - bare) / CHUNK_TICKS * 1e6:.0f} us; closed loop {duration / loop.sum():.1f}x real time")
+    # for scale: bare mj_step with constant (zero) targets is a different run, a robot that stops
+    drive = np.median(parked / bare)
+    print("\nthe physics of driving: the same chunks from the same states with zero targets (the robot brakes and stands):")
+    print(f"  solver iterations a step {np.mean(it_parked):.2f} against {np.mean(it_bare):.2f} driving; its physics costs "
+          f"{drive:.2f} of the driving run's (median), so against constant targets the loop scores about {med * drive:.2f}")
 
-    # how much of the gap is physics: bare mj_step from the start, with constant targets and with
-    # the loop's own targets replayed tick by tick
-    print("\nthe physics share of the gap: bare mj_step over the same run, from the same start:")
-    targets = loop.ticks.array("targets")
-    replay = Simulation.from_file(sc, {"run.duration": args.seconds})
-    m2, d2 = replay.model, replay.data
-    full = mujoco.mjtState.mjSTATE_INTEGRATION  # includes ctrl: every pass starts from the same targets
-    start = np.zeros(mujoco.mj_stateSize(m2, full))
-    mujoco.mj_getState(m2, d2, start, full)
-    cost, iterations = {}, {}
-    for _ in range(3):  # alternating repeats, best of each: the machine is shared
-        for label, use in (("constant targets", False), ("the loop's targets replayed", True)):
-            mujoco.mj_setState(m2, d2, start, full)
-            iters, t0 = 0, time.thread_time()
-            for k in range(len(targets)):
-                if use:
-                    d2.ctrl[replay.idx.ctrl] = targets[k]
-                for _ in range(10):
-                    mujoco.mj_step(m2, d2, nstep=n // 10)
-                    iters += d2.solver_niter[0]
-            cost[label] = min(cost.get(label, np.inf), time.thread_time() - t0)
-            iterations[label] = iters / (len(targets) * 10)
-    for label in cost:
-        print(f"  {label}: {args.seconds / cost[label]:.1f}x real time, {iterations[label]:.2f} solver iterations a step")
-    ceiling = cost["constant targets"] / cost["the loop's targets replayed"]
-    print(f"  a closed loop with no software cost at all would score {ceiling:.2f} against constant targets")
-
-    print("\nthe controller's compute per tick against its budget (one control period):")
-    ctrl = loop.controller
-    meas = loop.sensors.read(loop.data, loop.idx)
+    print("\nthe controller's compute per tick against its budget (one control period), out of the loop:")
+    ctrl = sim.controller
+    meas = sim.sensors.read(sim.data, sim.idx)
     per = []
     for _ in range(2000):
         t0 = time.perf_counter()
         ctrl.step(meas)
         per.append(time.perf_counter() - t0)
     per = np.array(per)
-    budget = 1.0 / loop.scenario.run.control_rate
-    print(f"  mean {per.mean() * 1e6:.0f} us, p99 {np.percentile(per, 99) * 1e6:.0f} us, max {per.max() * 1e6:.0f} us: "
-          f"{per.mean() / budget:.4f} of the {budget * 1e3:.0f} ms budget (p99 {np.percentile(per, 99) / budget:.4f})")
+    budget = 1.0 / sim.scenario.run.control_rate
+    print(f"  median {np.median(per) * 1e6:.0f} us, p99 {np.percentile(per, 99) * 1e6:.0f} us: {np.median(per) / budget:.4f} "
+          f"of the {budget * 1e3:.0f} ms budget (p99 {np.percentile(per, 99) / budget:.4f}); {ticks} ticks in the run")
 
 
 if __name__ == "__main__":

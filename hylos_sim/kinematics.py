@@ -86,35 +86,6 @@ def skew(a: np.ndarray) -> np.ndarray:
     return k
 
 
-def _skew_pair(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """[a]x and [a]x^2, cached by array identity: the joint axes are constants of the model."""
-    hit = _SKEW_CACHE.get(id(axis))
-    if hit is None or hit[0] is not axis:
-        k = skew(axis)
-        hit = _SKEW_CACHE[id(axis)] = (axis, k, k @ k)
-    return hit[1], hit[2]
-
-
-_SKEW_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-_EYE = np.eye(3)
-
-
-def axis_rotation(axis: np.ndarray, angle) -> np.ndarray:
-    """Rotation matrices about unit ``axis`` (..., 3) by ``angle`` (...) (Rodrigues)."""
-    if isinstance(axis, np.ndarray) and axis.dtype == float:
-        k, k2 = _skew_pair(axis)
-    else:
-        k = skew(np.asarray(axis, float))
-        k2 = k @ k
-    angle = np.asarray(angle, float)[..., None, None]
-    return _EYE + np.sin(angle) * k + (1 - np.cos(angle)) * k2
-
-
-def _apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R_i v_i for stacks of matrices (..., 3, 3) and vectors (..., 3)."""
-    return (R @ v[..., None])[..., 0]
-
-
 def rot_x(a):
     c, s = np.cos(a), np.sin(a)
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
@@ -165,6 +136,45 @@ class LegState:
     steer_rot: np.ndarray  # (4, 3, 3) steering body, before gamma
     axis: np.ndarray  # (4, 3) hip and knee axis
     mu: np.ndarray  # (4, 3) steering axis
+    mass_moment: np.ndarray  # (4, 3) sum over the leg's links of mass x centre of mass
+
+
+def _fk_map(params: RobotParams) -> np.ndarray:
+    """The legs' kinematics as a linear map of the basis (1, cos a, sin a, cos(a + b), sin(a + b)).
+
+    The hip and knee axes are parallel (checked in :func:`.model.robot_params`), so the thigh turns
+    by R(a) and the shank by R(a + b) about the same axis k, and R(t) = (I + K^2) + sin t K - cos t K^2
+    (Rodrigues, K = [k]x). Every position and frame below is a fixed matrix times R(a) or R(a + b),
+    plus a constant: a (4, 5, 39) map whose columns are knee (3), centre (3), thigh, shank and
+    steering rotations (9 each), mu (3) and the leg's mass moment (3).
+    """
+    K = skew(params.axis)
+    K2 = K @ K
+    n = len(params.hip)
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    parts = ((eye + K2), -K2, K)  # R(t) = parts[0] + cos t parts[1] + sin t parts[2]
+
+    def rot(mat_or_vec, which):  # coefficients (n, 5, ...) of R(angle) @ x, angle 0: a, 1: a + b
+        x = mat_or_vec
+        out = np.zeros((n, 5) + x.shape[1:])
+        apply = (lambda A: A @ x) if x.ndim == 3 else (lambda A: (A @ x[..., None])[..., 0])
+        out[:, 0] = apply(parts[0])
+        out[:, 1 + 2 * which] = apply(parts[1])
+        out[:, 2 + 2 * which] = apply(parts[2])
+        return out
+
+    const = lambda v: np.concatenate([v[:, None], np.zeros((n, 4) + v.shape[1:])], axis=1)  # noqa: E731
+    knee = const(params.hip) + rot(params.knee_offset, 0)
+    centre = knee + rot(params.wheel_offset, 1)
+    thigh, shank = rot(np.array(eye), 0), rot(np.array(eye), 1)
+    steer = rot(params.steer_rot, 1)
+    mu = rot(params.steer_rot @ params.steer_axis[..., None], 1)[..., 0]
+    m, c = params.link_mass, params.link_com
+    moment = (m[:, 0, None, None] * (const(params.hip) + rot(c[:, 0], 0))
+              + m[:, 1, None, None] * (knee + rot(c[:, 1], 1))
+              + m[:, 2, None, None] * (centre + rot((params.steer_rot @ c[:, 2][..., None])[..., 0], 1)))
+    flat = [knee, centre, thigh.reshape(n, 5, 9), shank.reshape(n, 5, 9), steer.reshape(n, 5, 9), mu, moment]
+    return np.ascontiguousarray(np.concatenate(flat, axis=-1))
 
 
 def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> LegState:
@@ -173,14 +183,18 @@ def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> 
     For the model's legs (hip axis +y front, -y rear) the wheel centre is
     x_i = +-(lx + l1 cos(alpha) + l2 cos(alpha + beta)), z_i = -(l1 sin(alpha) + l2 sin(alpha + beta)):
     the mirroring sign applies to the whole x expression; the contact point is rw below along n.
+    Computed as one product of the basis (1, cos, sin of alpha and alpha + beta) with a fixed map
+    of the model (:func:`_fk_map`).
     """
     alpha = np.asarray(alpha, float)
-    thigh, shank = axis_rotation(params.axis, np.array([alpha, alpha + np.asarray(beta, float)]))
-    knee = params.hip + _apply(thigh, params.knee_offset)
-    centre = knee + _apply(shank, params.wheel_offset)
-    steer = shank @ params.steer_rot
-    mu = _apply(steer, params.steer_axis)
-    return LegState(params.hip, knee, centre, thigh, shank, steer, params.axis, mu)
+    angles = np.array([alpha, alpha + np.asarray(beta, float)])
+    basis = np.ones((len(alpha), 5))
+    basis[:, 1::2] = np.cos(angles).T
+    basis[:, 2::2] = np.sin(angles).T
+    out = (basis[:, None, :] @ param_constant(params, "fk", _fk_map))[:, 0]
+    rots = out[:, 6:33].reshape(-1, 3, 3, 3)
+    return LegState(params.hip, out[:, 0:3], out[:, 3:6], rots[:, 0], rots[:, 1], rots[:, 2], params.axis,
+                    out[:, 33:36], out[:, 36:39])
 
 
 _PARAM_CACHE: dict[tuple[int, str], tuple[RobotParams, object]] = {}
@@ -301,24 +315,14 @@ def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np
     return -np.array(n) if flip else np.array(n)
 
 
-def _mass_terms(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    """m_k c_k of each link (thigh, shank, wheel assembly) of every leg in its own frame, stacked
-    link after link (12, 3, 1); and the platform's and the hips' part of sum m r (3,)."""
-    mc = params.link_mass[..., None] * params.link_com  # (4, 3 links, 3)
-    fixed = params.platform_mass * params.platform_com + params.link_mass[:, 0] @ params.hip
-    return mc.transpose(1, 0, 2).reshape(-1, 3, 1), fixed
-
-
 def centre_of_mass(params: RobotParams, state: LegState) -> np.ndarray:
     """The whole robot's centre of mass in R at this leg configuration.
 
-    sum_k m_k (o_k + R_k c_k) / M over the platform and each leg's thigh, shank and wheel assembly,
-    with o_k the link frame's origin (hip, knee, wheel centre) and c_k its local centre of mass.
+    (m_p c_p + sum over legs of sum_k m_k (o_k + R_k c_k)) / M: the platform, and each leg's thigh,
+    shank and wheel assembly, with o_k the link frame's origin (hip, knee, wheel centre) and c_k its
+    local centre of mass (the legs' sums come with the kinematics, ``state.mass_moment``).
     """
-    mc, fixed = param_constant(params, "mass_terms", _mass_terms)
-    m = params.link_mass
-    offsets = np.concatenate([state.thigh_rot, state.shank_rot, state.steer_rot]) @ mc  # (12, 3, 1)
-    total = fixed + m[:, 1] @ state.knee + m[:, 2] @ state.centre + offsets.sum(axis=0)[:, 0]
+    total = params.platform_mass * params.platform_com + state.mass_moment.sum(axis=0)
     return total / params.total_mass
 
 
