@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import vec3
-from .kinematics import LegState, RobotParams, _axle_terms, cross, leg_axle, param_constant
+from .kinematics import LegState, RobotParams, param_constant
 from .vec3 import Vec
 
 SINGULAR_DET = 1e-4  # m^2: |det| of the 2 x 2 leg system below which it is damped
@@ -40,16 +40,10 @@ class LegRates:
     contact_velocity: np.ndarray  # (4, 3) V: contact velocity without wheel spin, tangential part
 
 
-def leg_centre_jacobian(axis: Vec, hip: Vec, knee: Vec, centre: Vec) -> tuple[Vec, Vec]:
-    """d(C)/d(alpha) and d(C)/d(beta) of one leg in R: the axis crossed with the arm to the wheel centre."""
-    return vec3.cross(axis, vec3.sub(centre, hip)), vec3.cross(axis, vec3.sub(centre, knee))
-
-
 def centre_jacobian(state: LegState) -> tuple[np.ndarray, np.ndarray]:
-    """d(C_i)/d(alpha) and d(C_i)/d(beta) in R: the wheel centre's velocity per unit joint rate, (4, 3) each."""
-    cols = [leg_centre_jacobian(*leg) for leg in zip(state.axis.tolist(), state.hip.tolist(), state.knee.tolist(),
-                                                      state.centre.tolist())]
-    return np.array([c[0] for c in cols]), np.array([c[1] for c in cols])
+    """d(C_i)/d(alpha) and d(C_i)/d(beta) in R: the wheel centre's velocity per unit joint rate, (4, 3) each
+    (axis x (C - hip) and axis x (C - knee), from the kinematics)."""
+    return state.dc_dalpha, state.dc_dbeta
 
 
 def wheelbase_jacobian(state: LegState) -> np.ndarray:
@@ -106,13 +100,8 @@ def wheel_rate(sigma: Vec, n: Vec, V: Vec, rw: float) -> float:
 
 
 def _leg_constants(params: RobotParams) -> list[tuple]:
-    """Per leg: hip and knee axis, hip position, rw, steering range, heading directions at gamma = 0
-    and 90 deg in the steering frame (axle x axis, axis x that), axle terms."""
-    h0 = cross(params.wheel_axis, params.steer_axis)
-    h1 = cross(params.steer_axis, h0)
-    return list(zip(map(tuple, params.axis.tolist()), map(tuple, params.hip.tolist()), params.rw.tolist(),
-                    params.joint_range[:, 2].tolist(), map(tuple, h0.tolist()), map(tuple, h1.tolist()),
-                    _axle_terms(params)))
+    """Per leg: hip and knee axis, rw, steering range."""
+    return list(zip(map(tuple, params.axis.tolist()), params.rw.tolist(), params.joint_range[:, 2].tolist()))
 
 
 def _floats(x) -> list:
@@ -137,17 +126,18 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
     consts = param_constant(params, "inverse_velocity", _leg_constants)
     v, w = _floats(v), _floats(w)
     normals = _floats(normals)
-    steer = state.steer_rot.tolist()
     x_dot = [0.0] * 4 if x_dot is None else _floats(x_dot)
     held = None if leg_rates is None else _floats(leg_rates)
     rate_n = [0.0] * 4 if normal_rate is None else _floats(normal_rate)
     g_prev = _floats(gamma_prev)
     out = []
-    if state.axis is not params.axis or state.hip is not params.hip:
+    if state.axis is not params.axis:
         raise ValueError("the leg state is not of these parameters")
     wx, wy, wz = w
-    for i, (knee, centre) in enumerate(zip(state.knee.tolist(), state.centre.tolist())):
-        (ax, ay, az), hip, rw, (lo, hi), h0, h1, axle = consts[i]
+    legs = zip(state.centre.tolist(), state.dc_dalpha.tolist(), state.dc_dbeta.tolist(), state.heading.tolist(),
+               state.axle.tolist())
+    for i, (centre, (dax, day, daz), (dbx, dby, dbz), (h0, h1), (a0, ac, as_)) in enumerate(legs):
+        (ax, ay, az), rw, (lo, hi) = consts[i]
         n = normals[i]
         nx, ny, nz = n
         # P = C - rw n (the spherical wheel); base = v + omega x P
@@ -155,7 +145,6 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
         bx, by, bz = v[0] + wy * pz - wz * py, v[1] + wz * px - wx * pz, v[2] + wx * py - wy * px
         # eq. 8 columns for alpha and beta at the contact point: y x a_i, y x b_i; with P = C - rw n
         # they are the wheel centre's columns (which also give j_i) minus rw (axis x n)
-        (dax, day, daz), (dbx, dby, dbz) = leg_centre_jacobian(consts[i][0], hip, knee, centre)
         ux, uy, uz = rw * (ay * nz - az * ny), rw * (az * nx - ax * nz), rw * (ax * ny - ay * nx)
         jax, jay, jaz, jbx, jby, jbz = dax - ux, day - uy, daz - uz, dbx - ux, dby - uy, dbz - uz
         if held is None:
@@ -168,9 +157,9 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
         Vx, Vy, Vz = bx + a_dot * jax + b_dot * jbx, by + a_dot * jay + b_dot * jby, bz + a_dot * jaz + b_dot * jbz
         vn = Vx * nx + Vy * ny + Vz * nz
         V = (Vx - vn * nx, Vy - vn * ny, Vz - vn * nz)
-        Vs = vec3.tmatvec(steer[i], V)  # in the steering body frame, before gamma
-        gamma = steering_angle(vec3.dot(Vs, h0), vec3.dot(Vs, h1), g_prev[i], lo, hi, min_speed)
-        omega = wheel_rate(leg_axle(steer[i], axle, gamma), n, V, rw)
-        out.append((a_dot, b_dot, omega, gamma) + V)
+        gamma = steering_angle(vec3.dot(V, h0), vec3.dot(V, h1), g_prev[i], lo, hi, min_speed)
+        c, s = math.cos(gamma), math.sin(gamma)  # the axle at gamma (wheel_axle)
+        sigma = (a0[0] + c * ac[0] + s * as_[0], a0[1] + c * ac[1] + s * as_[1], a0[2] + c * ac[2] + s * as_[2])
+        out.append((a_dot, b_dot, wheel_rate(sigma, n, V, rw), gamma) + V)
     a = np.array(out)
     return LegRates(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4:])

@@ -137,6 +137,10 @@ class LegState:
     axis: np.ndarray  # (4, 3) hip and knee axis
     mu: np.ndarray  # (4, 3) steering axis
     mass_moment: np.ndarray  # (4, 3) sum over the leg's links of mass x centre of mass
+    dc_dalpha: np.ndarray  # (4, 3) wheel centre velocity per unit alpha rate: axis x (C - hip)
+    dc_dbeta: np.ndarray  # (4, 3) per unit beta rate: axis x (C - knee)
+    heading: np.ndarray  # (4, 2, 3) rolling directions at gamma = 0 and 90 deg (axle x mu and mu x that)
+    axle: np.ndarray  # (4, 3, 3) sigma(gamma) = axle[0] + cos(gamma) axle[1] + sin(gamma) axle[2]
 
 
 def _fk_map(params: RobotParams) -> np.ndarray:
@@ -145,8 +149,10 @@ def _fk_map(params: RobotParams) -> np.ndarray:
     The hip and knee axes are parallel (checked in :func:`.model.robot_params`), so the thigh turns
     by R(a) and the shank by R(a + b) about the same axis k, and R(t) = (I + K^2) + sin t K - cos t K^2
     (Rodrigues, K = [k]x). Every position and frame below is a fixed matrix times R(a) or R(a + b),
-    plus a constant: a (4, 5, 39) map whose columns are knee (3), centre (3), thigh, shank and
-    steering rotations (9 each), mu (3) and the leg's mass moment (3).
+    plus a constant: a (4, 5, 60) map whose columns are knee (3), centre (3), thigh, shank and
+    steering rotations (9 each), mu (3), the leg's mass moment (3), the wheel centre's Jacobian
+    columns (3 + 3: K commutes with R, so K (C - hip) = R(a) K ko + R(a + b) K wo), the rolling
+    directions at gamma = 0 and 90 deg (6) and the axle's Rodrigues terms about mu (9).
     """
     K = skew(params.axis)
     K2 = K @ K
@@ -173,7 +179,15 @@ def _fk_map(params: RobotParams) -> np.ndarray:
     moment = (m[:, 0, None, None] * (const(params.hip) + rot(c[:, 0], 0))
               + m[:, 1, None, None] * (knee + rot(c[:, 1], 1))
               + m[:, 2, None, None] * (centre + rot((params.steer_rot @ c[:, 2][..., None])[..., 0], 1)))
-    flat = [knee, centre, thigh.reshape(n, 5, 9), shank.reshape(n, 5, 9), steer.reshape(n, 5, 9), mu, moment]
+    in_steer = lambda v: rot((params.steer_rot @ v[..., None])[..., 0], 1)  # noqa: E731 (a vector of the steering body)
+    dc_da = rot((K @ params.knee_offset[..., None])[..., 0], 0) + rot((K @ params.wheel_offset[..., None])[..., 0], 1)
+    dc_db = rot((K @ params.wheel_offset[..., None])[..., 0], 1)
+    ks, x = params.steer_axis, params.wheel_axis  # axle: x c + (ks x x) s + ks (ks . x)(1 - c) in the steering body
+    h0 = cross(x, ks)
+    kkx = ks * np.sum(ks * x, axis=-1, keepdims=True)
+    frames = [in_steer(v) for v in (h0, cross(ks, h0), kkx, x - kkx, cross(ks, x))]
+    flat = [knee, centre, thigh.reshape(n, 5, 9), shank.reshape(n, 5, 9), steer.reshape(n, 5, 9), mu, moment,
+            dc_da, dc_db, *frames]
     return np.ascontiguousarray(np.concatenate(flat, axis=-1))
 
 
@@ -194,7 +208,8 @@ def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> 
     out = (basis[:, None, :] @ param_constant(params, "fk", _fk_map))[:, 0]
     rots = out[:, 6:33].reshape(-1, 3, 3, 3)
     return LegState(params.hip, out[:, 0:3], out[:, 3:6], rots[:, 0], rots[:, 1], rots[:, 2], params.axis,
-                    out[:, 33:36], out[:, 36:39])
+                    out[:, 33:36], out[:, 36:39], out[:, 39:42], out[:, 42:45], out[:, 45:51].reshape(-1, 2, 3),
+                    out[:, 51:60].reshape(-1, 3, 3))
 
 
 _PARAM_CACHE: dict[tuple[int, str], tuple[RobotParams, object]] = {}
@@ -208,27 +223,10 @@ def param_constant(params: RobotParams, name: str, make):
     return hit[1]
 
 
-def _axle_terms(params: RobotParams) -> list[tuple[Vec, Vec, Vec]]:
-    """Per leg, the wheel axis x, k x x and k (k . x) for the steering axis k: Rodrigues on the axle vector."""
-    k, x = params.steer_axis, params.wheel_axis
-    kkx = k * np.sum(k * x, axis=-1, keepdims=True)
-    return [tuple(map(tuple, t)) for t in zip(x.tolist(), cross(k, x).tolist(), kkx.tolist())]
-
-
-def leg_axle(steer_rot: Mat, terms: tuple[Vec, Vec, Vec], gamma: float) -> Vec:
-    """One leg's axle unit vector sigma in R after steering by gamma, from its steering body's
-    orientation (rows) and :func:`_axle_terms`."""
-    x, kx, kkx = terms
-    c, s = math.cos(gamma), math.sin(gamma)
-    return vec3.matvec(steer_rot, (x[0] * c + kx[0] * s + kkx[0] * (1.0 - c), x[1] * c + kx[1] * s + kkx[1] * (1.0 - c),
-                                   x[2] * c + kx[2] * s + kkx[2] * (1.0 - c)))
-
-
 def wheel_axle(state: LegState, params: RobotParams, gamma: np.ndarray) -> np.ndarray:
     """Axle unit vectors sigma_i in R after steering by gamma (rotation about mu_i), (4, 3)."""
-    terms = param_constant(params, "axle", _axle_terms)
-    rots, g = state.steer_rot.tolist(), np.asarray(gamma, float).tolist()
-    return np.array([leg_axle(rots[i], terms[i], g[i]) for i in range(len(g))])
+    g = np.asarray(gamma, float)[..., None]
+    return state.axle[:, 0] + np.cos(g) * state.axle[:, 1] + np.sin(g) * state.axle[:, 2]
 
 
 def contact_points(state: LegState, params: RobotParams, normals: np.ndarray) -> np.ndarray:
