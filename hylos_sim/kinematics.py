@@ -1,4 +1,4 @@
-"""Kinematics of Hylos in the platform frame R = (G, x forward, y left, z up). Plain numpy.
+"""Kinematics of Hylos in the platform frame R = (G, x forward, y left, z up). Plain numpy and floats.
 
 Parameters come from the compiled MuJoCo model (:func:`hylos_sim.model.robot_params`);
 nothing here imports MuJoCo. Arrays over legs have the leg as first axis, in the order
@@ -11,15 +11,14 @@ contact frames (Sec. II-B), locomotion matrix L_i (eq. 5-6, from eq. 4), leg Jac
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
-
-import math
 
 import numpy as np
 
 from . import vec3
-from .vec3 import Mat, Vec
+from .vec3 import Vec
 
 LEGS = ("fl", "fr", "rl", "rr")
 JOINTS = ("alpha", "beta", "gamma", "omega")

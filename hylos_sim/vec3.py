@@ -1,8 +1,8 @@
-"""3-vectors and 3 x 3 matrices as plain floats, for the per-leg math of each control tick.
+"""3-vectors and 3 x 3 matrices as plain floats, for the small math of each control tick.
 
-On one leg's 3-vectors a numpy call costs about a microsecond whatever it computes, so the
-per-tick leg math (inverse velocity model, steering, axle) runs on tuples of floats: about
-twice as fast inside the loop (``benchmarks/bench_loop.py``). Matrices are row tuples.
+On a 3-vector a numpy call costs about a microsecond whatever it computes, so the per-tick math
+on single vectors (the inverse velocity model leg by leg, the twist of eq. 24, the plane fit's
+eigenvector) runs on tuples of floats. Matrices are row tuples.
 """
 
 from __future__ import annotations
@@ -11,21 +11,8 @@ Vec = tuple[float, float, float]
 Mat = tuple[Vec, Vec, Vec]
 
 
-def add(a: Vec, b: Vec) -> Vec:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def sub(a: Vec, b: Vec) -> Vec:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
 def scale(a: Vec, s: float) -> Vec:
     return (a[0] * s, a[1] * s, a[2] * s)
-
-
-def axpy(s: float, a: Vec, b: Vec) -> Vec:
-    """s a + b."""
-    return (s * a[0] + b[0], s * a[1] + b[1], s * a[2] + b[2])
 
 
 def dot(a: Vec, b: Vec) -> float:

@@ -94,7 +94,7 @@ def test_the_controller_never_sees_mujoco():
     from pathlib import Path
 
     pkg = Path(__file__).resolve().parent.parent / "hylos_sim"
-    for name in ("controller.py", "kinematics.py", "inverse_velocity.py", "posture.py", "trajectory.py"):
+    for name in ("controller.py", "kinematics.py", "inverse_velocity.py", "posture.py", "trajectory.py", "vec3.py"):
         tree = ast.parse((pkg / name).read_text())
         imported = {a.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
         imported |= {(node.module or "").split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.level == 0}
