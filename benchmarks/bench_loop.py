@@ -39,16 +39,16 @@ def bare_rate(sim: Simulation, steps: int) -> float:
     return (steps // n) * n / (time.perf_counter() - t0)
 
 
-def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per chunk of the run: CPU seconds of the closed loop, of bare mj_step replaying its targets and of
-    bare mj_step with zero targets (the robot brakes and stands), and the solver iterations a step of the
-    last two."""
+def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """Per chunk of the run: CPU seconds of the closed loop and of bare mj_step replaying its targets
+    from the chunk's start state; and each chunk's (start state, targets)."""
     m, d = sim.model, sim.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION  # time, state, warm start, ctrl, probe histories
-    start, end = (np.empty(mujoco.mj_stateSize(m, spec)) for _ in range(2))
+    end = np.empty(mujoco.mj_stateSize(m, spec))
     n = sim.scenario.run.steps_per_control
-    loop, bare, parked, it_bare, it_parked = [], [], [], [], []
+    loop, bare, chunks = [], [], []
     while sim.tick < sim.n_ticks:
+        start = np.empty_like(end)
         mujoco.mj_getState(m, d, start, spec)
         first = sim.tick
         t0 = time.thread_time()
@@ -56,7 +56,7 @@ def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
             if not sim.step_control():
                 break
         loop.append(time.thread_time() - t0)
-        targets = sim.ticks.targets[first: sim.tick]
+        targets = sim.ticks.targets[first: sim.tick].copy()
         mujoco.mj_getState(m, d, end, spec)
         mujoco.mj_setState(m, d, start, spec)
         t0 = time.thread_time()
@@ -64,16 +64,36 @@ def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
             d.ctrl[sim.idx.ctrl] = tg
             mujoco.mj_step(m, d, nstep=n)
         bare.append(time.thread_time() - t0)
-        it_bare.append(d.solver_niter[0])
-        mujoco.mj_setState(m, d, start, spec)
-        d.ctrl[:] = 0.0
-        t0 = time.thread_time()
-        for _ in targets:
-            mujoco.mj_step(m, d, nstep=n)
-        parked.append(time.thread_time() - t0)
-        it_parked.append(d.solver_niter[0])
         mujoco.mj_setState(m, d, end, spec)  # the loop goes on from its own state
-    return tuple(np.array(a, float) for a in (loop, bare, parked, it_bare, it_parked))
+        chunks.append((start, targets))
+    return np.array(loop), np.array(bare), chunks
+
+
+def driving_against_parked(sim: Simulation, chunks) -> tuple[float, float, float]:
+    """Median over the chunks of the physics' CPU time with zero targets (the robot brakes and stands)
+    over its time replaying the loop's targets, each pair from the chunk's start state; and the
+    solver's mean iterations a step in each."""
+    m, d = sim.model, sim.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    n = sim.scenario.run.steps_per_control
+    ratios, iters = [], {True: [], False: []}
+    for start, targets in chunks:
+        cost = {}
+        for drive in (True, False):
+            mujoco.mj_setState(m, d, start, spec)
+            if not drive:
+                d.ctrl[:] = 0.0
+            it, t0 = 0, time.thread_time()
+            for tg in targets:
+                if drive:
+                    d.ctrl[sim.idx.ctrl] = tg
+                for _ in range(10):  # in tenths, to count the solver's iterations
+                    mujoco.mj_step(m, d, nstep=n // 10)
+                    it += d.solver_niter[0]
+            cost[drive] = time.thread_time() - t0
+            iters[drive].append(it / (10 * len(targets)))
+        ratios.append(cost[False] / cost[True])
+    return float(np.median(ratios)), float(np.mean(iters[True])), float(np.mean(iters[False]))
 
 
 def main() -> None:
@@ -94,7 +114,7 @@ def main() -> None:
     sc = SCENARIO_DIR / f"{args.scenario}.toml"
     sim = Simulation.from_file(sc)
     duration = sim.scenario.run.duration
-    loop, bare, parked, it_bare, it_parked = paired_chunks(sim)
+    loop, bare, chunks = paired_chunks(sim)
     ratio = bare / loop
     q1, med, q3 = np.percentile(ratio, [25, 50, 75])
     ticks = sim.n_ticks
@@ -106,10 +126,10 @@ def main() -> None:
     print(f"  per tick, median: bare physics {np.median(bare) / CHUNK_TICKS * 1e6:.0f} us, the rest of the loop "
           f"{np.median(loop - bare) / CHUNK_TICKS * 1e6:.0f} us; closed loop {duration / loop.sum():.1f}x real time")
     # for scale: bare mj_step with constant (zero) targets is a different run, a robot that stops
-    drive = np.median(parked / bare)
-    print("\nthe physics of driving: the same chunks from the same states with zero targets (the robot brakes and stands):")
-    print(f"  solver iterations a step {np.mean(it_parked):.2f} against {np.mean(it_bare):.2f} driving; its physics costs "
-          f"{drive:.2f} of the driving run's (median), so against constant targets the loop scores about {med * drive:.2f}")
+    parked, it_drive, it_parked = driving_against_parked(sim, chunks)
+    print("\nbare mj_step with constant targets instead: the same chunks from the same states with zero targets")
+    print(f"  (the robot brakes and stands): {it_parked:.2f} solver iterations a step against {it_drive:.2f} driving; its")
+    print(f"  physics costs {parked:.2f} of the driving run's (median), so against it the loop scores about {med * parked:.2f}")
 
     print("\nthe controller's compute per tick against its budget (one control period), out of the loop:")
     ctrl = sim.controller

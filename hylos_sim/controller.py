@@ -113,11 +113,15 @@ class PaperController:
         # one common scale keeps every leg's command within its speed limits (alpha, beta, omega);
         # the steering follows its angle through a rate-limited servo
         cmd = list(zip(sol.alpha_dot.tolist(), sol.beta_dot.tolist(), sol.omega.tolist()))
-        peak = max(abs(c) / lim for leg, limits in zip(cmd, self._limits) for c, lim in zip(leg, limits))
+        peak = 0.0
+        for (a, b, om), (la, lb, lo) in zip(cmd, self._limits):
+            peak = max(peak, abs(a) / la, abs(b) / lb, abs(om) / lo)
         scale = 1.0 if peak <= 1.0 else 1.0 / peak
-        targets = np.array([(a * scale, b * scale, min(lim, max(-lim, cfg.steer_gain * wrap_angle(g - g_meas))), om * scale)
-                            for (a, b, om), g, g_meas, lim in zip(cmd, sol.gamma.tolist(), meas.gamma.tolist(),
-                                                                 self._steer_limit)])
+        rows = []
+        for (a, b, om), g, g_meas, lim in zip(cmd, sol.gamma.tolist(), meas.gamma.tolist(), self._steer_limit):
+            g_dot = cfg.steer_gain * wrap_angle(g - g_meas)
+            rows.append((a * scale, b * scale, lim if g_dot > lim else -lim if g_dot < -lim else g_dot, om * scale))
+        targets = np.array(rows)
         return ControlOutput(targets, posture, desired, normals, points, sol.gamma.copy(), err, u_d, scale)
 
     def _contact_keeping(self, points: np.ndarray, normals: np.ndarray, forces: np.ndarray | None) -> np.ndarray | None:

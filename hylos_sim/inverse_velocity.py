@@ -160,6 +160,6 @@ def inverse_velocity(params: RobotParams, state: LegState, normals: np.ndarray, 
         gamma = steering_angle(vec3.dot(V, h0), vec3.dot(V, h1), g_prev[i], lo, hi, min_speed)
         c, s = math.cos(gamma), math.sin(gamma)  # the axle at gamma (wheel_axle)
         sigma = (a0[0] + c * ac[0] + s * as_[0], a0[1] + c * ac[1] + s * as_[1], a0[2] + c * ac[2] + s * as_[2])
-        out.append((a_dot, b_dot, wheel_rate(sigma, n, V, rw), gamma) + V)
+        out.append((a_dot, b_dot, wheel_rate(sigma, n, V, rw), gamma, *V))
     a = np.array(out)
     return LegRates(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4:])

@@ -98,6 +98,7 @@ class ProbeReader:
         self._cursor = first + 1
         self._times = first + 2 + (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n
         self.width = k
+        self._d = self._history = None
         self._vel = self.columns["platform_vel"]
         self._axes = np.r_[self.columns["platform_xaxis"], self.columns["platform_yaxis"], self.columns["platform_zaxis"]]
 
@@ -112,8 +113,11 @@ class ProbeReader:
             mujoco.mj_initSensorHistory(m, d, sid, None, np.zeros((self.n, dim)), last - m.sensor_interval[sid, 0])
 
     def read(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        c = int(d.history[self._cursor])
-        return d.history[self._times[c]], d.history[self._values[c]]
+        if self._d is not d:  # a view made once: the attribute builds a new array each access
+            self._d, self._history = d, d.history
+        h = self._history
+        c = int(h[self._cursor])
+        return h[self._times[c]], h[self._values[c]]
 
     def platform_motion(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The platform's velocity (k, 3), world frame, and orientation (k, 3, 3) in samples ``values`` (k, K)."""

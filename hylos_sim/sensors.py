@@ -56,6 +56,19 @@ def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
     return euler_from_matrix(d.xmat[idx.platform].reshape(3, 3))
 
 
+class _Views:
+    """Views into one MjData's arrays, made once: MuJoCo's buffers stay where they are for the
+    MjData's life, and each attribute access builds a new array object (microseconds in the loop)."""
+
+    def __init__(self):
+        self._d, self._views = None, None
+
+    def get(self, d: mujoco.MjData, make):
+        if self._d is not d:
+            self._d, self._views = d, make()
+        return self._views
+
+
 class Inclinometer:
     """Roll and pitch from the accelerometer at the ``imu`` site.
 
@@ -80,6 +93,7 @@ class Inclinometer:
         self._weights: dict[int, np.ndarray] = {}  # filter weights per number of samples
         self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
         self._bias, self._noise = [math.radians(b) for b in cfg.bias_deg], math.radians(cfg.noise_deg)
+        self._views = _Views()
 
     def feed(self, v: np.ndarray, R: np.ndarray) -> None:
         """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
@@ -106,8 +120,8 @@ class Inclinometer:
         else:
             # the imu site is at the platform's origin (checked in Indices): the free joint's linear
             # velocity, world frame, is the site's
-            v_now = d.qvel[idx.root_qvel: idx.root_qvel + 3]
-            R_now = d.site_xmat[idx.imu_site].reshape(1, 3, 3)
+            v_now, R_now = self._views.get(d, lambda: (d.qvel[idx.root_qvel: idx.root_qvel + 3],
+                                                      d.site_xmat[idx.imu_site].reshape(1, 3, 3)))
             if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
                 self.filtered = R_now[0].T @ self._g
             elif self._pending is None:
@@ -128,10 +142,12 @@ class Encoders:
     def __init__(self, cfg, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
+        self._views = _Views()
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         """(4, 3) alpha, beta, gamma per leg."""
-        q = d.sensordata[idx.encoder.reshape(4, 4)[:, :3]]
+        data, adr = self._views.get(d, lambda: (d.sensordata, idx.encoder.reshape(4, 4)[:, :3]))
+        q = data[adr]
         if self.cfg.noise > 0:
             q += self.cfg.noise * self.rng.standard_normal(q.shape)
         if self.cfg.resolution > 0:
@@ -145,10 +161,12 @@ class Localisation:
         self.rng = rng
         self.drift = np.zeros(2)
         self.last_time = 0.0
+        self._views = _Views()
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
-        theta, _, _ = true_attitude(d, idx)
-        x, y, _ = d.xpos[idx.platform].tolist()
+        R, pos = self._views.get(d, lambda: (d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]))
+        theta, _, _ = euler_from_matrix(R)
+        x, y, _ = pos.tolist()
         dt = max(d.time - self.last_time, 0.0)
         self.last_time = d.time
         c = self.cfg

@@ -67,42 +67,71 @@ class TickLog:
 
     Fields are ``(capacity, ...)`` arrays; ``len(log)`` rows are filled. Indexing a field with a
     slice gives those rows (``log.measured[a:b]``); ``log.array(name)`` gives all filled rows.
+    Ticks are kept as they come and written into the arrays a batch at a time (on reading a field,
+    or every ``BATCH`` ticks, so that memory stays flat): one array copy per field and batch
+    instead of eleven small copies a tick.
     """
 
     SHAPES = {"time": (), "measured": (2,), "desired": (3,), "posture": (7,), "targets": (16,),
               "gamma_target": (4,), "reference": (3,), "localisation": (3,), "tracking_error": (3,),
               "scale": (), "normals": (4, 3)}
+    BATCH = 32
 
     def __init__(self, capacity: int):
         self.n = 0
         self.capacity = max(1, capacity)
-        for name, shape in self.SHAPES.items():
-            setattr(self, name, np.full((self.capacity,) + shape, 0.0))  # written: the pages are resident now
+        self._arrays = {name: np.full((self.capacity,) + shape, 0.0) for name, shape in self.SHAPES.items()}  # resident
+        self._pending: list[tuple[Measurement, ControlOutput]] = []
 
     def append(self, meas: Measurement, out: ControlOutput) -> None:
-        if self.n == self.capacity:
+        self._pending.append((meas, out))
+        self.n += 1
+        if len(self._pending) >= self.BATCH:
+            self._write()
+
+    def _write(self) -> None:
+        batch, self._pending = self._pending, []
+        if not batch:
+            return
+        while self.n > self.capacity:
             self._grow()
-        k = self.n
-        self.time[k] = meas.time
-        self.measured[k] = (meas.phi, meas.psi)
-        self.desired[k] = (out.desired.phi, out.desired.psi, out.desired.zg)
-        self.posture[k] = out.posture.vector()
-        self.targets[k] = out.targets.ravel()
-        self.gamma_target[k] = out.gamma_target
-        self.reference[k] = out.reference
-        self.localisation[k] = (meas.x, meas.y, meas.theta)
-        self.tracking_error[k] = out.tracking_error
-        self.scale[k] = out.scale
-        self.normals[k] = out.normals
-        self.n = k + 1
+        a, b = self.n - len(batch), self.n
+        meas, out = [m for m, _ in batch], [o for _, o in batch]
+        arr = self._arrays
+        arr["time"][a:b] = [m.time for m in meas]
+        arr["measured"][a:b] = [(m.phi, m.psi) for m in meas]
+        arr["localisation"][a:b] = [(m.x, m.y, m.theta) for m in meas]
+        arr["desired"][a:b] = [(o.desired.phi, o.desired.psi, o.desired.zg) for o in out]
+        arr["posture"][a:b] = [o.posture.vector() for o in out]
+        arr["targets"][a:b] = [o.targets.ravel() for o in out]
+        arr["gamma_target"][a:b] = [o.gamma_target for o in out]
+        arr["reference"][a:b] = [o.reference for o in out]
+        arr["tracking_error"][a:b] = [o.tracking_error for o in out]
+        arr["scale"][a:b] = [o.scale for o in out]
+        arr["normals"][a:b] = [o.normals for o in out]
 
     def _grow(self) -> None:
-        for name in self.SHAPES:
-            old = getattr(self, name)
+        for name, old in self._arrays.items():
             new = np.zeros((2 * self.capacity,) + old.shape[1:])
             new[: self.capacity] = old
-            setattr(self, name, new)
+            self._arrays[name] = new
         self.capacity *= 2
+
+    def _field(self, name: str) -> np.ndarray:
+        self._write()
+        return self._arrays[name]
+
+    time = property(lambda self: self._field("time"))
+    measured = property(lambda self: self._field("measured"), doc="(phi, psi) read by the inclinometer")
+    desired = property(lambda self: self._field("desired"), doc="desired (phi, psi, zg)")
+    posture = property(lambda self: self._field("posture"), doc="measured posture p (eq. 2)")
+    targets = property(lambda self: self._field("targets"), doc="the 16 velocity targets, leg after leg")
+    gamma_target = property(lambda self: self._field("gamma_target"))
+    reference = property(lambda self: self._field("reference"), doc="u_d")
+    localisation = property(lambda self: self._field("localisation"), doc="(x, y, theta) measured")
+    tracking_error = property(lambda self: self._field("tracking_error"), doc="Delta zeta (eq. 22)")
+    scale = property(lambda self: self._field("scale"), doc="saturation scale (1: none)")
+    normals = property(lambda self: self._field("normals"), doc="estimated contact normals in R")
 
     def array(self, name: str) -> np.ndarray:
         return getattr(self, name)[: self.n]
@@ -158,7 +187,11 @@ class Simulation:
         self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
         self._warning_index = np.array([int(w) for w in WARNINGS])
-        self._warning_counts = self.data.warning.number  # a view: MuJoCo counts into it
+        # views of MuJoCo's arrays the loop reads every tick (an attribute access builds a new array each time)
+        self._warning_counts = self.data.warning.number  # MuJoCo counts into it
+        self._ctrl = self.data.ctrl
+        self._dt = float(self.model.opt.timestep)
+        self._platform_R = self.data.xmat[self.idx.platform]
         self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
 
     @classmethod
@@ -170,7 +203,7 @@ class Simulation:
         return float(self.data.time)
 
     def _apply(self, targets: np.ndarray) -> None:
-        self.data.ctrl[self.idx.ctrl] = targets
+        self._ctrl[self.idx.ctrl] = targets
 
     def step_control(self) -> bool:
         """Advance one control period; False once the scenario's duration is over.
@@ -192,9 +225,9 @@ class Simulation:
         self._apply(out.targets.ravel())
         mujoco.mj_step(m, d, nstep=after)
         # before reading the probes: MuJoCo resets the state (and its clock) on a divergence
-        self._check_warnings(start + (before + after) * m.opt.timestep)
+        self._check_warnings(start + (before + after) * self._dt)
         times, samples = self._probes.read(d)
-        if abs(times[0] - start) > 0.25 * m.opt.timestep:
+        if abs(times[0] - start) > 0.25 * self._dt:
             raise SimulationError(f"probe samples off the sample grid: first at {times[0]:.6f} s, tick at {start:.6f} s", start)
         self.truth.append(times, samples)
         self.sensors.feed(*self._probes.platform_motion(samples[1:]))  # the first is the state read at the tick
@@ -216,7 +249,7 @@ class Simulation:
             raise SimulationError(f"MuJoCo warning {w.name} (instability)", t_end)
 
     def _check_tipover(self) -> None:
-        cos_tilt = self.data.xmat[self.idx.platform, 8]  # R[2, 2]: the platform z axis against the vertical
+        cos_tilt = self._platform_R[8]  # R[2, 2]: the platform z axis against the vertical
         if cos_tilt < self._cos_tipover:
             tilt = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
             raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)
