@@ -114,8 +114,8 @@ class PaperController:
         # the steering follows its angle through a rate-limited servo
         cmd = list(zip(sol.alpha_dot.tolist(), sol.beta_dot.tolist(), sol.omega.tolist()))
         peak = 0.0
-        for (a, b, om), (la, lb, lo) in zip(cmd, self._limits):
-            peak = max(peak, abs(a) / la, abs(b) / lb, abs(om) / lo)
+        for (a, b, om), (limit_a, limit_b, limit_w) in zip(cmd, self._limits):
+            peak = max(peak, abs(a) / limit_a, abs(b) / limit_b, abs(om) / limit_w)
         scale = 1.0 if peak <= 1.0 else 1.0 / peak
         rows = []
         for (a, b, om), g, g_meas, lim in zip(cmd, sol.gamma.tolist(), meas.gamma.tolist(), self._steer_limit):

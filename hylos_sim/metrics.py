@@ -66,9 +66,13 @@ def ground_slope(terrain, wheel_pos: np.ndarray, yaw: np.ndarray) -> tuple[np.nd
     """Ground (pitch, roll) under the robot: the plane through the ground below the wheel centres."""
     x, y = wheel_pos[..., 0], wheel_pos[..., 1]
     z = terrain.height(x, y)
-    A = np.stack([x, y, np.ones_like(x)], axis=-1)  # (n, 4, 3)
-    coef = np.einsum("nij,nj->ni", np.linalg.pinv(A), z)
-    normal = np.stack([-coef[:, 0], -coef[:, 1], np.ones(len(coef))], axis=-1)
+    # least squares z = a x + b y + c per sample, about the wheels' centre: a 2 x 2 system in (a, b)
+    x, y, z = (q - q.mean(axis=-1, keepdims=True) for q in (x, y, z))
+    sxx, sxy, syy = (x * x).sum(-1), (x * y).sum(-1), (y * y).sum(-1)
+    sxz, syz = (x * z).sum(-1), (y * z).sum(-1)
+    det = sxx * syy - sxy * sxy
+    a, b = (syy * sxz - sxy * syz) / det, (sxx * syz - sxy * sxz) / det
+    normal = np.stack([-a, -b, np.ones_like(a)], axis=-1)
     return ground_angles(normal, yaw)
 
 

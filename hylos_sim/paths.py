@@ -88,6 +88,7 @@ class ReferencePath:
         self.wz = np.gradient(self.theta, t) if len(t) > 1 else np.zeros_like(x)
         self._pose = np.stack([self.x, self.y, self.theta], axis=1)
         self._rate = np.stack([self.vx, self.vy, self.wz], axis=1)
+        self._tree = None
 
     @property
     def length(self) -> float:
@@ -102,19 +103,25 @@ class ReferencePath:
         p0, p1 = self._pose[i - 1], self._pose[i]
         return p0 + (p1 - p0) * ((t - t0) / (t1 - t0)), self._rate[i - 1].copy()
 
+    def _polyline(self) -> tuple[np.ndarray, cKDTree | None]:
+        """The path's distinct vertices and a k-d tree of them (None for a single point), built once."""
+        if self._tree is None:
+            pts = np.stack([self.x, self.y], axis=1)
+            pts = pts[np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9])]
+            self._tree = (pts, cKDTree(pts) if len(pts) >= 2 else None)
+        return self._tree
+
     def cross_track(self, x, y) -> np.ndarray:
         """Distance (m) from points (x, y) to the path polyline: nearest vertex, then its two segments.
 
         Exact where vertices are dense against the distances asked (the timed reference has one every
         SAMPLE_DT, 1.5 mm at 0.15 m/s).
         """
-        pts = np.stack([self.x, self.y], axis=1)
-        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9])
-        pts = pts[keep]
+        pts, tree = self._polyline()
         q = np.stack([np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(y, float))], axis=1)
-        if len(pts) < 2:
+        if tree is None:
             return np.hypot(*(q - pts[0]).T)
-        _, i = cKDTree(pts).query(q)
+        _, i = tree.query(q)
         best = np.full(len(q), np.inf)
         for lo in (i - 1, i):  # the two segments at the nearest vertex
             lo = np.clip(lo, 0, len(pts) - 2)

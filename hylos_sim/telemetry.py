@@ -225,11 +225,13 @@ class Telemetry:
         ids = np.concatenate(list(self.geoms.values()))
         pos = np.zeros((len(rows), len(ids), 3))
         mats = np.zeros((len(rows), len(ids), 3, 3))
-        for k, r in enumerate(rows):
-            d.qpos[:] = log.qpos[r]
+        qpos, states = d.qpos, log.qpos[rows]  # views made once: each MjData attribute access builds an array
+        geom_pos, geom_mat = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
+        for k in range(len(rows)):
+            qpos[:] = states[k]
             mujoco.mj_kinematics(m, d)
-            pos[k] = d.geom_xpos[ids]
-            mats[k] = d.geom_xmat[ids].reshape(-1, 3, 3)
+            pos[k] = geom_pos[ids]
+            mats[k] = geom_mat[ids]
         quat = matrix_to_xyzw(mats)
         start = 0
         for kind, g in self.geoms.items():
