@@ -37,7 +37,7 @@ def main() -> None:
     tmp = tempfile.TemporaryDirectory()
     rec = Recorder(sim, Path(tmp.name) / "m.rrd") if args.rrd else None
     print(f"RSS before the run {before:.0f} MB; after allocating it {rss_mb():.0f} MB "
-          f"(ground truth {sim.truth.capacity} samples, {sim.truth.capacity * 1.1e-3:.0f} MB)")
+          f"(ground truth {sim.truth.capacity} samples, {sim.truth.nbytes / 1e6:.0f} MB; ticks {sim.ticks.nbytes / 1e6:.1f} MB)")
     samples = []
     next_mark = 60.0
     while sim.step_control():

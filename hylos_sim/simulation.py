@@ -121,6 +121,10 @@ class TickLog:
         self._write()
         return self._arrays[name]
 
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self._arrays.values())
+
     time = property(lambda self: self._field("time"))
     measured = property(lambda self: self._field("measured"), doc="(phi, psi) read by the inclinometer")
     desired = property(lambda self: self._field("desired"), doc="desired (phi, psi, zg)")

@@ -23,26 +23,27 @@ MIN_FORCE = 1e-6  # N: below this a found contact carries no load
 class TruthLog:
     """Preallocated ground-truth arrays; ``n`` rows filled so far.
 
-    The loop appends each tick's probe samples as :class:`.ProbeReader` reads them (:meth:`append`:
-    one copy of a raw block); the fields (``qpos``, ``xmat``, ``contact``, ...) are laid out from the raw columns
-    when first read after new rows arrived, for those rows only.
+    The loop hands over each tick's probe samples as :class:`.ProbeReader` reads them
+    (:meth:`append` keeps the block); they are laid out into the fields (``qpos``, ``xmat``,
+    ``contact``, ...) a batch at a time: when ``BATCH`` rows are waiting, or when a field is read.
     """
 
     FIELDS = ("time", "qpos", "qvel", "xmat", "wheel_pos", "wheel_vel", "wheel_angvel", "com", "contact", "act_force")
     SHAPES = {"xmat": (3, 3), "wheel_pos": (N_LEGS, 3), "wheel_vel": (N_LEGS, 3), "wheel_angvel": (N_LEGS, 3),
               "com": (3,), "contact": (N_LEGS, 7)}  # and qpos (nq,), qvel (nv,), act_force (nu,)
+    BATCH = 320  # rows (32 ticks at the default rates)
 
     def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int):
         """Arrays for ``capacity`` samples, written once so that their memory is resident from the
-        start: a run's memory does not grow while it runs (about 2.3 kB a sample)."""
+        start: a run's memory does not grow while it runs (about 1.1 kB a sample)."""
         self.n = 0
-        self._laid_out = 0
         self.act_dof = m.jnt_dofadr[m.actuator_trnid[idx.ctrl, 0]]
         self._layout = _Layout(ProbeReader(m).columns, idx)
-        self._shapes = {**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),),
-                        "raw": (self._layout.width,)}
+        self._shapes = {**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)}
         self.capacity = 0
         self._arrays: dict[str, np.ndarray] = {}
+        self._waiting: list[tuple[np.ndarray, np.ndarray]] = []  # (times, samples) not laid out yet
+        self._waiting_rows = 0
         self._resize(max(1, capacity))
 
     def _resize(self, capacity: int) -> None:
@@ -55,24 +56,36 @@ class TruthLog:
     def grow(self) -> None:
         self._resize(max(16, self.capacity * 2))
 
-    def append(self, times: np.ndarray, raw: np.ndarray) -> slice:
-        """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them."""
-        k = len(times)
-        while self.n + k > self.capacity:
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self._arrays.values())
+
+    def append(self, times: np.ndarray, samples: np.ndarray) -> None:
+        """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them
+        (kept, not copied: the reader returns new arrays)."""
+        self._waiting.append((times, samples))
+        self._waiting_rows += len(times)
+        self.n += len(times)
+        if self._waiting_rows >= self.BATCH:
+            self._lay_out()
+
+    def _lay_out(self) -> None:
+        if not self._waiting:
+            return
+        while self.n > self.capacity:
             self.grow()
-        a, b = self.n, self.n + k
-        self._arrays["time"][a:b] = times
-        self._arrays["raw"][a:b] = raw
-        self.n = b
-        return slice(a, b)
+        a = self.n - self._waiting_rows
+        times = np.concatenate([t for t, _ in self._waiting])
+        samples = np.concatenate([v for _, v in self._waiting])
+        self._waiting, self._waiting_rows = [], 0
+        self._arrays["time"][a: self.n] = times
+        self._layout.fill(self._arrays, samples, a, self.n)
 
     def _field(self, name: str) -> np.ndarray:
-        if self._laid_out < self.n:
-            self._layout.fill(self._arrays, self._laid_out, self.n)
-            self._laid_out = self.n
+        self._lay_out()
         return self._arrays[name]
 
-    time = property(lambda self: self._arrays["time"])
+    time = property(lambda self: self._field("time"))
     qpos = property(lambda self: self._field("qpos"))
     qvel = property(lambda self: self._field("qvel"))
     xmat = property(lambda self: self._field("xmat"), doc="platform orientation")
@@ -141,7 +154,6 @@ class _Layout:
         def joints(part):  # block columns of one scalar probe per joint, in actuator order
             return np.array([c[f"{n}_{part}"].start for n in joint_names()])
 
-        self.width = max(sl.stop for sl in c.values())
         r, v = idx.root_qpos, idx.root_qvel
         self.parts = [("qpos", slice(r, r + 3), c["platform_pos"]), ("qpos", slice(r + 3, r + 7), c["platform_quat"]),
                       ("qpos", idx.qpos, joints("pos")),
@@ -151,8 +163,8 @@ class _Layout:
         self.axes = np.r_[c["platform_xaxis"], c["platform_yaxis"], c["platform_zaxis"]]
         self.per_leg = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
 
-    def fill(self, arrays: dict[str, np.ndarray], a: int, b: int) -> None:
-        raw = arrays["raw"][a:b]
+    def fill(self, arrays: dict[str, np.ndarray], raw: np.ndarray, a: int, b: int) -> None:
+        """Rows a:b of the fields from the probe samples ``raw`` (b - a, K)."""
         for name, dst, src in self.parts:
             arrays[name][a:b, dst] = raw[:, src]
         arrays["xmat"][a:b] = raw[:, self.axes].reshape(b - a, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
