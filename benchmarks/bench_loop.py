@@ -96,6 +96,47 @@ def driving_against_parked(sim: Simulation, chunks) -> tuple[float, float, float
     return float(np.median(ratios)), float(np.mean(iters[True])), float(np.mean(iters[False]))
 
 
+class _Replay:
+    """Hands back, in order, what a controller (``step``) or the sensors (``read``) gave in an earlier run
+    of the same scenario: the loop without that part's compute."""
+
+    def __init__(self, items: list):
+        self.items, self.k = items, 0
+
+    def _next(self):
+        self.k += 1
+        return self.items[self.k - 1]
+
+    def step(self, meas):
+        return self._next()
+
+    def read(self, d, idx):
+        return self._next()
+
+    def feed(self, v, R) -> None:
+        pass
+
+
+def where_the_rest_goes(sc) -> dict[str, float]:
+    """Median chunk ratios of the loop with the controller's outputs replayed, and with the sensors'
+    readings replayed too (the same trajectory: MuJoCo and the replays are deterministic)."""
+    sim = Simulation.from_file(sc)
+    outs, readings = [], []
+    step, read = sim.controller.step, sim.sensors.read
+    sim.controller.step = lambda meas: outs.append(step(meas)) or outs[-1]
+    sim.sensors.read = lambda d, idx: readings.append(read(d, idx)) or readings[-1]
+    sim.run()
+    result = {}
+    for label, replace_sensors in (("controller replayed", False), ("controller and sensors replayed", True)):
+        sim = Simulation.from_file(sc)
+        sim.controller = _Replay(outs)
+        if replace_sensors:
+            sim.sensors = _Replay(readings)
+        loop, bare, _ = paired_chunks(sim)
+        result[label] = float(np.median(bare / loop))
+    return result
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per terrain in the physics table")
@@ -130,6 +171,13 @@ def main() -> None:
     print("\nbare mj_step with constant targets instead: the same chunks from the same states with zero targets")
     print(f"  (the robot brakes and stands): {it_parked:.2f} solver iterations a step against {it_drive:.2f} driving; its")
     print(f"  physics costs {parked:.2f} of the driving run's (median), so against it the loop scores about {med * parked:.2f}")
+
+    print("\nwhere the rest goes: the same pairs with parts of the loop replayed from a first run (median of the chunks):")
+    rest = where_the_rest_goes(sc)
+    print(f"  the whole loop {med:.3f}; " + "; ".join(f"{k} {v:.3f}" for k, v in rest.items()))
+    print(f"  so the controller costs about {rest['controller replayed'] - med:.3f} of bare physics' speed, the sensors "
+          f"{rest['controller and sensors replayed'] - rest['controller replayed']:.3f}, the logs and the loop's bookkeeping "
+          f"{1 - rest['controller and sensors replayed']:.3f}")
 
     print("\nthe controller's compute per tick against its budget (one control period), out of the loop:")
     ctrl = sim.controller

@@ -3,7 +3,8 @@
     python benchmarks/bench_terrain_scaling.py [--seconds 10]
 
 For each (size, cell): heightfield cells, build time (generator + MjSpec compile), physics steps
-per second while driving, and the closed loop's real-time factor. Ratios are within this run.
+per second (CPU time of this thread, the best of 3 passes over the same 2000 steps from the same
+state: the machine is shared), and the closed loop's real-time factor. Ratios are within this run.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import time
 
 import mujoco
+import numpy as np
 
 from hylos_sim import Simulation
 from hylos_sim.scenario import SCENARIO_DIR
@@ -40,9 +42,16 @@ def main() -> None:
             sim.run()
             loop = args.seconds / (time.perf_counter() - t0)
             m, d = sim.model, sim.data
-            t0 = time.perf_counter()
-            mujoco.mj_step(m, d, nstep=5000)
-            rate = 5000 / (time.perf_counter() - t0)
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            state = np.empty(mujoco.mj_stateSize(m, spec))
+            mujoco.mj_getState(m, d, state, spec)
+            best = np.inf
+            for _ in range(3):
+                mujoco.mj_setState(m, d, state, spec)
+                t0 = time.thread_time()
+                mujoco.mj_step(m, d, nstep=2000)
+                best = min(best, time.thread_time() - t0)
+            rate = 2000 / best
             ref = ref or rate
             print(f"{size:>9g} {cell:>9g} {m.hfield_nrow[0] * m.hfield_ncol[0]:>10} {build:>10.3f} {rate:>9.0f} {loop:>9.1f}x"
                   f"   (steps/s {rate / ref:.2f} of the smallest)")

@@ -18,14 +18,15 @@ import mujoco
 import numpy as np
 
 from . import metrics as metrics_mod
+from .columns import ColumnLog, column
 from .controller import ControlOutput, PaperController
 from .errors import ConfigError, SimulationError
 from .model import Indices, build_model, rest_on_terrain, robot_params
 from .paths import build_path
+from .sampling import ProbeReader
 from .scenario import Scenario, load_scenario
 from .sensors import Measurement, SensorSuite
 from .terrain import build_terrain
-from .sampling import ProbeReader
 from .truth import TruthLog
 
 MODEL_CACHE_SIZE = 8  # compiled models kept per process (a sweep's runs share terrains)
@@ -62,14 +63,13 @@ def _terrain_and_model(sc: Scenario):
     return hit[0], copy.copy(hit[1])
 
 
-class TickLog:
+class TickLog(ColumnLog):
     """What the controller saw and did, one row per control tick, in arrays allocated for the run.
 
-    Fields are ``(capacity, ...)`` arrays; ``len(log)`` rows are filled. Indexing a field with a
+    Columns are ``(capacity, ...)`` arrays; ``len(log)`` rows are filled. Indexing a column with a
     slice gives those rows (``log.measured[a:b]``); ``log.array(name)`` gives all filled rows.
-    Ticks are kept as they come and written into the arrays a batch at a time (on reading a field,
-    or every ``BATCH`` ticks, so that memory stays flat): one array copy per field and batch
-    instead of eleven small copies a tick.
+    Ticks are kept as they come and written a batch at a time (``BATCH`` ticks, or on reading a
+    column): one array copy per column and batch instead of eleven small copies a tick.
     """
 
     SHAPES = {"time": (), "measured": (2,), "desired": (3,), "posture": (7,), "targets": (16,),
@@ -78,9 +78,7 @@ class TickLog:
     BATCH = 32
 
     def __init__(self, capacity: int):
-        self.n = 0
-        self.capacity = max(1, capacity)
-        self._arrays = {name: np.full((self.capacity,) + shape, 0.0) for name, shape in self.SHAPES.items()}  # resident
+        super().__init__(self.SHAPES, capacity)
         self._pending: list[tuple[Measurement, ControlOutput]] = []
 
     def append(self, meas: Measurement, out: ControlOutput) -> None:
@@ -94,7 +92,7 @@ class TickLog:
         if not batch:
             return
         while self.n > self.capacity:
-            self._grow()
+            self.grow()
         a, b = self.n - len(batch), self.n
         meas, out = [m for m, _ in batch], [o for _, o in batch]
         arr = self._arrays
@@ -110,38 +108,20 @@ class TickLog:
         arr["scale"][a:b] = [o.scale for o in out]
         arr["normals"][a:b] = [o.normals for o in out]
 
-    def _grow(self) -> None:
-        for name, old in self._arrays.items():
-            new = np.zeros((2 * self.capacity,) + old.shape[1:])
-            new[: self.capacity] = old
-            self._arrays[name] = new
-        self.capacity *= 2
-
-    def _field(self, name: str) -> np.ndarray:
-        self._write()
-        return self._arrays[name]
-
-    @property
-    def nbytes(self) -> int:
-        return sum(a.nbytes for a in self._arrays.values())
-
-    time = property(lambda self: self._field("time"))
-    measured = property(lambda self: self._field("measured"), doc="(phi, psi) read by the inclinometer")
-    desired = property(lambda self: self._field("desired"), doc="desired (phi, psi, zg)")
-    posture = property(lambda self: self._field("posture"), doc="measured posture p (eq. 2)")
-    targets = property(lambda self: self._field("targets"), doc="the 16 velocity targets, leg after leg")
-    gamma_target = property(lambda self: self._field("gamma_target"))
-    reference = property(lambda self: self._field("reference"), doc="u_d")
-    localisation = property(lambda self: self._field("localisation"), doc="(x, y, theta) measured")
-    tracking_error = property(lambda self: self._field("tracking_error"), doc="Delta zeta (eq. 22)")
-    scale = property(lambda self: self._field("scale"), doc="saturation scale (1: none)")
-    normals = property(lambda self: self._field("normals"), doc="estimated contact normals in R")
+    time = column("time")
+    measured = column("measured", "(phi, psi) read by the inclinometer")
+    desired = column("desired", "desired (phi, psi, zg)")
+    posture = column("posture", "measured posture p (eq. 2)")
+    targets = column("targets", "the 16 velocity targets, leg after leg")
+    gamma_target = column("gamma_target")
+    reference = column("reference", "u_d")
+    localisation = column("localisation", "(x, y, theta) measured")
+    tracking_error = column("tracking_error", "Delta zeta (eq. 22)")
+    scale = column("scale", "saturation scale (1: none)")
+    normals = column("normals", "estimated contact normals in R")
 
     def array(self, name: str) -> np.ndarray:
         return getattr(self, name)[: self.n]
-
-    def __len__(self) -> int:
-        return self.n
 
 
 @dataclass

@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from .columns import ColumnLog, column
 from .kinematics import LEGS, cross
 from .model import Indices, joint_names
 from .sampling import ProbeReader
@@ -20,7 +21,7 @@ CONTACT_FOUND_EPS = 0.5  # the sensor's 'found' count: at least one contact
 MIN_FORCE = 1e-6  # N: below this a found contact carries no load
 
 
-class TruthLog:
+class TruthLog(ColumnLog):
     """Preallocated ground-truth arrays; ``n`` rows filled so far.
 
     The loop hands over each tick's probe samples as :class:`.ProbeReader` reads them
@@ -29,36 +30,18 @@ class TruthLog:
     """
 
     FIELDS = ("time", "qpos", "qvel", "xmat", "wheel_pos", "wheel_vel", "wheel_angvel", "com", "contact", "act_force")
-    SHAPES = {"xmat": (3, 3), "wheel_pos": (N_LEGS, 3), "wheel_vel": (N_LEGS, 3), "wheel_angvel": (N_LEGS, 3),
-              "com": (3,), "contact": (N_LEGS, 7)}  # and qpos (nq,), qvel (nv,), act_force (nu,)
+    SHAPES = {"time": (), "xmat": (3, 3), "wheel_pos": (N_LEGS, 3), "wheel_vel": (N_LEGS, 3),
+              "wheel_angvel": (N_LEGS, 3), "com": (3,), "contact": (N_LEGS, 7)}  # and qpos, qvel, act_force
     BATCH = 320  # rows (32 ticks at the default rates)
 
     def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int):
         """Arrays for ``capacity`` samples, written once so that their memory is resident from the
         start: a run's memory does not grow while it runs (about 1.1 kB a sample)."""
-        self.n = 0
+        super().__init__({**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)}, capacity)
         self.act_dof = m.jnt_dofadr[m.actuator_trnid[idx.ctrl, 0]]
         self._layout = _Layout(ProbeReader(m).columns, idx)
-        self._shapes = {**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)}
-        self.capacity = 0
-        self._arrays: dict[str, np.ndarray] = {}
         self._waiting: list[tuple[np.ndarray, np.ndarray]] = []  # (times, samples) not laid out yet
         self._waiting_rows = 0
-        self._resize(max(1, capacity))
-
-    def _resize(self, capacity: int) -> None:
-        arrays = {"time": np.full(capacity, 0.0)}  # written, not lazily mapped
-        arrays.update({name: np.full((capacity,) + shape, 0.0) for name, shape in self._shapes.items()})
-        for name, old in self._arrays.items():
-            arrays[name][: self.capacity] = old
-        self._arrays, self.capacity = arrays, capacity
-
-    def grow(self) -> None:
-        self._resize(max(16, self.capacity * 2))
-
-    @property
-    def nbytes(self) -> int:
-        return sum(a.nbytes for a in self._arrays.values())
 
     def append(self, times: np.ndarray, samples: np.ndarray) -> None:
         """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them
@@ -67,9 +50,9 @@ class TruthLog:
         self._waiting_rows += len(times)
         self.n += len(times)
         if self._waiting_rows >= self.BATCH:
-            self._lay_out()
+            self._write()
 
-    def _lay_out(self) -> None:
+    def _write(self) -> None:
         if not self._waiting:
             return
         while self.n > self.capacity:
@@ -81,20 +64,16 @@ class TruthLog:
         self._arrays["time"][a: self.n] = times
         self._layout.fill(self._arrays, samples, a, self.n)
 
-    def _field(self, name: str) -> np.ndarray:
-        self._lay_out()
-        return self._arrays[name]
-
-    time = property(lambda self: self._field("time"))
-    qpos = property(lambda self: self._field("qpos"))
-    qvel = property(lambda self: self._field("qvel"))
-    xmat = property(lambda self: self._field("xmat"), doc="platform orientation")
-    wheel_pos = property(lambda self: self._field("wheel_pos"), doc="wheel centres, world")
-    wheel_vel = property(lambda self: self._field("wheel_vel"), doc="linear velocity of the wheel centres, world")
-    wheel_angvel = property(lambda self: self._field("wheel_angvel"), doc="angular velocity of the wheels, world")
-    com = property(lambda self: self._field("com"), doc="whole robot centre of mass, world")
-    contact = property(lambda self: self._field("contact"), doc="contact sensors: found, force on ground, point")
-    act_force = property(lambda self: self._field("act_force"))
+    time = column("time")
+    qpos = column("qpos")
+    qvel = column("qvel")
+    xmat = column("xmat", "platform orientation")
+    wheel_pos = column("wheel_pos", "wheel centres, world")
+    wheel_vel = column("wheel_vel", "linear velocity of the wheel centres, world")
+    wheel_angvel = column("wheel_angvel", "angular velocity of the wheels, world")
+    com = column("com", "whole robot centre of mass, world")
+    contact = column("contact", "contact sensors: found, force on ground, point")
+    act_force = column("act_force")
 
     def view(self, name: str) -> np.ndarray:
         if name in self.FIELDS:

@@ -144,3 +144,33 @@ def test_average_plane_normal_is_the_least_principal_direction(seed):
     c = pts - pts.mean(axis=0)
     ref = np.linalg.eigh(c.T @ c)[1][:, 0]
     np.testing.assert_allclose(average_plane_normal(pts), ref * np.sign(ref[2]), atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_kinematics_map_frames_and_jacobian_match_mujoco(flat_model, params, seed):
+    """The rest of the kinematics map (kinematics._fk_map): link rotations against MuJoCo's body frames,
+    the wheel centre's alpha and beta columns against mj_jac, the rolling directions at gamma = 0 and
+    90 deg against the axle and steering axis."""
+    m, rng = flat_model, np.random.default_rng(40 + seed)
+    d = mujoco.MjData(m)
+    a, b, g = random_configuration(params, rng)
+    idx = set_configuration(m, d, a, b, g, quat=random_quat(rng), pos=rng.normal(size=3))
+    R, G = d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]
+    legs = leg_kinematics(params, a, b)
+    jacp = np.zeros((3, m.nv))
+    for i, leg in enumerate(LEGS):
+        for rot, body in ((legs.thigh_rot, "thigh"), (legs.shank_rot, "shank")):
+            np.testing.assert_allclose(R @ rot[i], d.xmat[m.body(f"{leg}_{body}").id].reshape(3, 3), atol=1e-12)
+        wheel = m.body(f"{leg}_wheel").id
+        mujoco.mj_jac(m, d, jacp, None, d.xpos[wheel], wheel)
+        for col, joint in ((legs.dc_dalpha, "alpha"), (legs.dc_dbeta, "beta")):
+            np.testing.assert_allclose(R @ col[i], jacp[:, m.joint(f"{leg}_{joint}").dofadr[0]], atol=1e-12)
+        axle0 = wheel_axle(legs, params, np.zeros(4))[i]
+        h0, h1 = legs.heading[i]
+        assert abs(h0 @ axle0) < 1e-12 and abs(h0 @ legs.mu[i]) < 1e-12 and np.linalg.norm(h0) == pytest.approx(1.0)
+        np.testing.assert_allclose(h1, np.cross(legs.mu[i], h0), atol=1e-12)
+    # the legs' mass moments against MuJoCo's subtree centres of mass
+    for i, leg in enumerate(LEGS):
+        thigh = m.body(f"{leg}_thigh").id
+        np.testing.assert_allclose(G * m.body_subtreemass[thigh] + R @ legs.mass_moment[i],
+                                   d.subtree_com[thigh] * m.body_subtreemass[thigh], atol=1e-12)
