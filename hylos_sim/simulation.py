@@ -175,6 +175,7 @@ class Simulation:
         self._warning_counts = self.data.warning.number  # MuJoCo counts into it
         self._ctrl = self.data.ctrl
         self._dt = float(self.model.opt.timestep)
+        self._time = float(self.data.time)
         self._platform_R = self.data.xmat[self.idx.platform]
         self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
 
@@ -184,7 +185,9 @@ class Simulation:
 
     @property
     def time(self) -> float:
-        return float(self.data.time)
+        """Simulated time reached: MuJoCo's clock after the last tick, kept when a divergence made
+        MuJoCo reset its state (and clock)."""
+        return self._time
 
     def _apply(self, targets: np.ndarray) -> None:
         self._ctrl[self.idx.ctrl] = targets
@@ -210,6 +213,7 @@ class Simulation:
         mujoco.mj_step(m, d, nstep=after)
         # before reading the probes: MuJoCo resets the state (and its clock) on a divergence
         self._check_warnings(start + (before + after) * self._dt)
+        self._time = float(d.time)
         times, samples = self._probes.read(d)
         if abs(times[0] - start) > 0.25 * self._dt:
             raise SimulationError(f"probe samples off the sample grid: first at {times[0]:.6f} s, tick at {start:.6f} s", start)
@@ -230,6 +234,7 @@ class Simulation:
         if (counts > self._warnings).any():
             w = WARNINGS[int(np.argmax(counts > self._warnings))]
             self._warnings = counts
+            self._time = t_end
             raise SimulationError(f"MuJoCo warning {w.name} (instability)", t_end)
 
     def _check_tipover(self) -> None:

@@ -130,3 +130,4 @@ def test_a_nan_in_the_state_stops_the_run():
     with pytest.raises(SimulationError, match="BADQVEL") as err:
         sim.step_control()
     assert err.value.time == pytest.approx(0.4)  # the tick's end, not the clock MuJoCo reset
+    assert sim.data.time < 0.35 and sim.time == pytest.approx(0.4) and sim.result().metrics["sim_time_s"] == pytest.approx(0.4)
