@@ -1,7 +1,7 @@
 """Run logs as preallocated column arrays, filled a batch at a time.
 
 A log keeps what the loop hands it as it comes (a list append, no copy) and writes a batch of
-rows into its arrays when enough is waiting or when a column is read. The arrays are allocated
+rows into its arrays when ``BATCH`` rows are waiting or when a column is read. The arrays are allocated
 and written when the run starts, so a run's memory does not grow while it runs.
 """
 
@@ -18,14 +18,19 @@ def column(name: str, doc: str | None = None) -> property:
 class ColumnLog:
     """Columns ``shapes`` (name -> per-row shape) for ``capacity`` rows; ``n`` rows filled.
 
-    Subclasses keep what :meth:`append` is given and write it out in :meth:`_write`.
+    Subclasses hand each item to :meth:`_keep` with the rows it makes, and lay a batch of items out
+    into ``self._arrays`` rows ``a:b`` in :meth:`_fill`.
     """
+
+    BATCH = 32  # rows
 
     def __init__(self, shapes: dict[str, tuple[int, ...]], capacity: int):
         self.n = 0
         self.capacity = 0
         self._shapes = shapes
         self._arrays: dict[str, np.ndarray] = {}
+        self._waiting: list = []  # items not written yet
+        self._waiting_rows = 0
         self._resize(max(1, capacity))
 
     def _resize(self, capacity: int) -> None:
@@ -37,8 +42,26 @@ class ColumnLog:
     def grow(self) -> None:
         self._resize(max(16, self.capacity * 2))
 
+    def _keep(self, item, rows: int) -> None:
+        """Keep ``item`` (``rows`` rows) to be written with the next batch."""
+        self._waiting.append(item)
+        self._waiting_rows += rows
+        self.n += rows
+        if self._waiting_rows >= self.BATCH:
+            self._write()
+
     def _write(self) -> None:
-        """Write what is waiting into rows ending at ``n`` (growing the arrays if they are full)."""
+        """Write what is waiting into the rows ending at ``n``, growing the arrays if they are full."""
+        if not self._waiting:
+            return
+        while self.n > self.capacity:
+            self.grow()
+        batch, a = self._waiting, self.n - self._waiting_rows
+        self._waiting, self._waiting_rows = [], 0
+        self._fill(batch, a, self.n)
+
+    def _fill(self, batch: list, a: int, b: int) -> None:
+        """Lay ``batch`` out into rows ``a:b`` of the arrays."""
         raise NotImplementedError
 
     def _column(self, name: str) -> np.ndarray:

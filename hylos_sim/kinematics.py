@@ -169,18 +169,19 @@ def _fk_map(params: RobotParams) -> np.ndarray:
         return out
 
     const = lambda v: np.concatenate([v[:, None], np.zeros((n, 4) + v.shape[1:])], axis=1)  # noqa: E731
+    in_steer = lambda v: rot((params.steer_rot @ v[..., None])[..., 0], 1)  # noqa: E731 (a vector of the steering body)
     knee = const(params.hip) + rot(params.knee_offset, 0)
     centre = knee + rot(params.wheel_offset, 1)
     thigh, shank = rot(np.array(eye), 0), rot(np.array(eye), 1)
     steer = rot(params.steer_rot, 1)
-    mu = rot(params.steer_rot @ params.steer_axis[..., None], 1)[..., 0]
+    mu = in_steer(params.steer_axis)
     m, c = params.link_mass, params.link_com
     moment = (m[:, 0, None, None] * (const(params.hip) + rot(c[:, 0], 0))
               + m[:, 1, None, None] * (knee + rot(c[:, 1], 1))
-              + m[:, 2, None, None] * (centre + rot((params.steer_rot @ c[:, 2][..., None])[..., 0], 1)))
-    in_steer = lambda v: rot((params.steer_rot @ v[..., None])[..., 0], 1)  # noqa: E731 (a vector of the steering body)
-    dc_da = rot((K @ params.knee_offset[..., None])[..., 0], 0) + rot((K @ params.wheel_offset[..., None])[..., 0], 1)
-    dc_db = rot((K @ params.wheel_offset[..., None])[..., 0], 1)
+              + m[:, 2, None, None] * (centre + in_steer(c[:, 2])))
+    k_wo = rot(cross(params.axis, params.wheel_offset), 1)
+    dc_da = rot(cross(params.axis, params.knee_offset), 0) + k_wo
+    dc_db = k_wo
     ks, x = params.steer_axis, params.wheel_axis  # axle: x c + (ks x x) s + ks (ks . x)(1 - c) in the steering body
     h0 = cross(x, ks)
     kkx = ks * np.sum(ks * x, axis=-1, keepdims=True)

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from .kinematics import JOINTS, LEGS
+from .views import DataViews
 
 PREFIX = "probe_"
 _S, _O = mujoco.mjtSensor, mujoco.mjtObj
@@ -84,21 +85,21 @@ class ProbeReader:
         self.n = n
         self._probes = [(s.id, int(s.dim[0])) for s in probes]
         self.columns: dict[str, slice] = {}
-        index = []  # per probe: (n cursors, n samples, dim) addresses into d.history
+        # each buffer: [last compute time, cursor (newest), n times, n x dim values]; the slot of
+        # each sample, oldest first, for each cursor position
+        slot = (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n  # (cursor, sample)
+        index = []  # per probe: (cursor, sample, dim) addresses into d.history
         k = 0
         for (name, *_), s in zip(probe_list(), probes):
             dim, adr = int(s.dim[0]), int(m.sensor_historyadr[s.id])
             self.columns[name] = slice(k, k + dim)
             k += dim
-            # buffer: [last compute time, cursor (newest), n times, n x dim values]
-            logical = (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n  # [cursor, oldest..newest]
-            index.append(adr + 2 + n + logical[:, :, None] * dim + np.arange(dim))
+            index.append(adr + 2 + n + slot[:, :, None] * dim + np.arange(dim))
         self._values = np.concatenate(index, axis=-1)  # (cursor, sample, K)
         first = int(m.sensor_historyadr[probes[0].id])
         self._cursor = first + 1
-        self._times = first + 2 + (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n
-        self.width = k
-        self._d = self._history = None
+        self._times = first + 2 + slot
+        self._history = DataViews()
         self._vel = self.columns["platform_vel"]
         self._axes = np.r_[self.columns["platform_xaxis"], self.columns["platform_yaxis"], self.columns["platform_zaxis"]]
 
@@ -113,12 +114,14 @@ class ProbeReader:
             mujoco.mj_initSensorHistory(m, d, sid, None, np.zeros((self.n, dim)), last - m.sensor_interval[sid, 0])
 
     def read(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        if self._d is not d:  # a view made once: the attribute builds a new array each access
-            self._d, self._history = d, d.history
-        h = self._history
+        h = self._history.get(d, lambda: d.history)
         c = int(h[self._cursor])
         return h[self._times[c]], h[self._values[c]]
 
+    def orientation(self, values: np.ndarray) -> np.ndarray:
+        """The platform's orientation R (k, 3, 3) in samples ``values`` (k, K): its axes are R's columns."""
+        return values[:, self._axes].reshape(-1, 3, 3).transpose(0, 2, 1)
+
     def platform_motion(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The platform's velocity (k, 3), world frame, and orientation (k, 3, 3) in samples ``values`` (k, K)."""
-        return values[:, self._vel], values[:, self._axes].reshape(-1, 3, 3).transpose(0, 2, 1)  # axes: R's columns
+        return values[:, self._vel], self.orientation(values)

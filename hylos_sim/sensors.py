@@ -22,6 +22,7 @@ import numpy as np
 from .kinematics import LEGS, euler_from_matrix
 from .model import Indices
 from .scenario import SensorsConfig
+from .views import DataViews
 
 GRAVITY = 9.81
 
@@ -56,19 +57,6 @@ def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
     return euler_from_matrix(d.xmat[idx.platform].reshape(3, 3))
 
 
-class _Views:
-    """Views into one MjData's arrays, made once: MuJoCo's buffers stay where they are for the
-    MjData's life, and each attribute access builds a new array object (microseconds in the loop)."""
-
-    def __init__(self):
-        self._d, self._views = None, None
-
-    def get(self, d: mujoco.MjData, make):
-        if self._d is not d:
-            self._d, self._views = d, make()
-        return self._views
-
-
 class Inclinometer:
     """Roll and pitch from the accelerometer at the ``imu`` site.
 
@@ -93,7 +81,7 @@ class Inclinometer:
         self._weights: dict[int, np.ndarray] = {}  # filter weights per number of samples
         self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
         self._bias, self._noise = [math.radians(b) for b in cfg.bias_deg], math.radians(cfg.noise_deg)
-        self._views = _Views()
+        self._views = DataViews()
 
     def feed(self, v: np.ndarray, R: np.ndarray) -> None:
         """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
@@ -124,10 +112,8 @@ class Inclinometer:
                                                       d.site_xmat[idx.imu_site].reshape(1, 3, 3)))
             if self._v_prev is None:  # powered on at rest: the filter starts at the gravity reading
                 self.filtered = R_now[0].T @ self._g
-            elif self._pending is None:
-                self._update(np.stack([self._v_prev, v_now]), R_now)
-            else:
-                v, R = self._pending
+            else:  # the samples fed since the last read, then this one
+                v, R = self._pending or (np.empty((0, 3)), np.empty((0, 3, 3)))
                 self._update(np.concatenate([self._v_prev[None], v, v_now[None]]), np.concatenate([R, R_now]))
             self._pending = None
             self._v_prev = v_now.copy()
@@ -142,7 +128,7 @@ class Encoders:
     def __init__(self, cfg, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
-        self._views = _Views()
+        self._views = DataViews()
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         """(4, 3) alpha, beta, gamma per leg."""
@@ -161,7 +147,7 @@ class Localisation:
         self.rng = rng
         self.drift = np.zeros(2)
         self.last_time = 0.0
-        self._views = _Views()
+        self._views = DataViews()
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
         R, pos = self._views.get(d, lambda: (d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]))

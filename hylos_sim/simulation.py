@@ -68,32 +68,21 @@ class TickLog(ColumnLog):
 
     Columns are ``(capacity, ...)`` arrays; ``len(log)`` rows are filled. Indexing a column with a
     slice gives those rows (``log.measured[a:b]``); ``log.array(name)`` gives all filled rows.
-    Ticks are kept as they come and written a batch at a time (``BATCH`` ticks, or on reading a
-    column): one array copy per column and batch instead of eleven small copies a tick.
+    Ticks are kept as they come and written a batch at a time (:class:`.ColumnLog`): one array
+    copy per column and batch instead of eleven small copies a tick.
     """
 
     SHAPES = {"time": (), "measured": (2,), "desired": (3,), "posture": (7,), "targets": (16,),
               "gamma_target": (4,), "reference": (3,), "localisation": (3,), "tracking_error": (3,),
               "scale": (), "normals": (4, 3)}
-    BATCH = 32
 
     def __init__(self, capacity: int):
         super().__init__(self.SHAPES, capacity)
-        self._pending: list[tuple[Measurement, ControlOutput]] = []
 
     def append(self, meas: Measurement, out: ControlOutput) -> None:
-        self._pending.append((meas, out))
-        self.n += 1
-        if len(self._pending) >= self.BATCH:
-            self._write()
+        self._keep((meas, out), 1)
 
-    def _write(self) -> None:
-        batch, self._pending = self._pending, []
-        if not batch:
-            return
-        while self.n > self.capacity:
-            self.grow()
-        a, b = self.n - len(batch), self.n
+    def _fill(self, batch: list[tuple[Measurement, ControlOutput]], a: int, b: int) -> None:
         meas, out = [m for m, _ in batch], [o for _, o in batch]
         arr = self._arrays
         arr["time"][a:b] = [m.time for m in meas]
@@ -164,9 +153,9 @@ class Simulation:
         self.controller = PaperController(self.params, sc.controller, self.path, 1.0 / run.control_rate)
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
-        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control)
-        self.ticks = TickLog(self.n_ticks)
         self._probes = ProbeReader(self.model)
+        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control, self._probes)
+        self.ticks = TickLog(self.n_ticks)
         self._probes.start(self.model, self.data)
         self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
         self._warnings = np.zeros(len(WARNINGS), dtype=int)

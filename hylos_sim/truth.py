@@ -34,35 +34,22 @@ class TruthLog(ColumnLog):
               "wheel_angvel": (N_LEGS, 3), "com": (3,), "contact": (N_LEGS, 7)}  # and qpos, qvel, act_force
     BATCH = 320  # rows (32 ticks at the default rates)
 
-    def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int):
+    def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int, reader: ProbeReader | None = None):
         """Arrays for ``capacity`` samples, written once so that their memory is resident from the
-        start: a run's memory does not grow while it runs (about 1.1 kB a sample)."""
+        start: a run's memory does not grow while it runs (about 1.1 kB a sample). ``reader``: the
+        :class:`.ProbeReader` whose samples will be appended (one of ``m``'s by default)."""
         super().__init__({**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)}, capacity)
         self.act_dof = m.jnt_dofadr[m.actuator_trnid[idx.ctrl, 0]]
-        self._layout = _Layout(ProbeReader(m).columns, idx)
-        self._waiting: list[tuple[np.ndarray, np.ndarray]] = []  # (times, samples) not laid out yet
-        self._waiting_rows = 0
+        self._layout = _Layout(reader or ProbeReader(m), idx)
 
     def append(self, times: np.ndarray, samples: np.ndarray) -> None:
         """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them
         (kept, not copied: the reader returns new arrays)."""
-        self._waiting.append((times, samples))
-        self._waiting_rows += len(times)
-        self.n += len(times)
-        if self._waiting_rows >= self.BATCH:
-            self._write()
+        self._keep((times, samples), len(times))
 
-    def _write(self) -> None:
-        if not self._waiting:
-            return
-        while self.n > self.capacity:
-            self.grow()
-        a = self.n - self._waiting_rows
-        times = np.concatenate([t for t, _ in self._waiting])
-        samples = np.concatenate([v for _, v in self._waiting])
-        self._waiting, self._waiting_rows = [], 0
-        self._arrays["time"][a: self.n] = times
-        self._layout.fill(self._arrays, samples, a, self.n)
+    def _fill(self, batch: list[tuple[np.ndarray, np.ndarray]], a: int, b: int) -> None:
+        self._arrays["time"][a:b] = np.concatenate([t for t, _ in batch])
+        self._layout.fill(self._arrays, np.concatenate([v for _, v in batch]), a, b)
 
     time = column("time")
     qpos = column("qpos")
@@ -124,28 +111,30 @@ class TruthLog(ColumnLog):
 
 
 class _Layout:
-    """Where each field's components sit in the probes' raw columns."""
+    """Where each field's components sit in the probes' columns."""
 
-    def __init__(self, c: dict[str, slice], idx: Indices):
+    def __init__(self, reader: ProbeReader, idx: Indices):
+        c = reader.columns
+
         def leg(part):  # block columns of one probe per leg, leg after leg
             return np.r_[tuple(c[f"{lg}_{part}"] for lg in LEGS)]
 
         def joints(part):  # block columns of one scalar probe per joint, in actuator order
             return np.array([c[f"{n}_{part}"].start for n in joint_names()])
 
+        self.reader = reader
         r, v = idx.root_qpos, idx.root_qvel
         self.parts = [("qpos", slice(r, r + 3), c["platform_pos"]), ("qpos", slice(r + 3, r + 7), c["platform_quat"]),
                       ("qpos", idx.qpos, joints("pos")),
                       ("qvel", slice(v, v + 3), c["platform_vel"]), ("qvel", slice(v + 3, v + 6), c["platform_gyro"]),
                       ("qvel", idx.qvel, joints("vel")), ("com", slice(None), c["com"]),
                       ("act_force", slice(None), joints("force"))]
-        self.axes = np.r_[c["platform_xaxis"], c["platform_yaxis"], c["platform_zaxis"]]
         self.per_leg = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
 
     def fill(self, arrays: dict[str, np.ndarray], raw: np.ndarray, a: int, b: int) -> None:
         """Rows a:b of the fields from the probe samples ``raw`` (b - a, K)."""
         for name, dst, src in self.parts:
             arrays[name][a:b, dst] = raw[:, src]
-        arrays["xmat"][a:b] = raw[:, self.axes].reshape(b - a, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
+        arrays["xmat"][a:b] = self.reader.orientation(raw)
         for name, cols in self.per_leg.items():
             arrays[name][a:b] = raw[:, cols].reshape(b - a, N_LEGS, -1)

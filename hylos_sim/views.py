@@ -1,0 +1,22 @@
+"""Views into an MjData's arrays, made once.
+
+Each attribute access on an MjData (``d.qvel``, ``d.history``, ...) builds a new array object,
+which costs microseconds inside the loop, where the caches are cold after the physics. MuJoCo's
+buffers stay where they are for the MjData's life, so a view made once stays valid.
+"""
+
+from __future__ import annotations
+
+import mujoco
+
+
+class DataViews:
+    """The views ``make()`` returns, made again only when asked for another MjData."""
+
+    def __init__(self):
+        self._d, self._views = None, None
+
+    def get(self, d: mujoco.MjData, make):
+        if self._d is not d:
+            self._d, self._views = d, make()
+        return self._views
