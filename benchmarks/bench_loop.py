@@ -45,7 +45,8 @@ def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, list[tuple[n
     m, d = sim.model, sim.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION  # time, state, warm start, ctrl, probe histories
     end = np.empty(mujoco.mj_stateSize(m, spec))
-    n = sim.scenario.run.steps_per_control
+    run = sim.scenario.run
+    before, after = run.latency_steps, run.steps_per_control - run.latency_steps  # as the loop steps a tick
     loop, bare, chunks = [], [], []
     while sim.tick < sim.n_ticks:
         start = np.empty_like(end)
@@ -61,8 +62,10 @@ def paired_chunks(sim: Simulation) -> tuple[np.ndarray, np.ndarray, list[tuple[n
         mujoco.mj_setState(m, d, start, spec)
         t0 = time.thread_time()
         for tg in targets:
+            if before:  # the previous targets act for run.latency
+                mujoco.mj_step(m, d, nstep=before)
             d.ctrl[sim.idx.ctrl] = tg
-            mujoco.mj_step(m, d, nstep=n)
+            mujoco.mj_step(m, d, nstep=after)
         bare.append(time.thread_time() - t0)
         mujoco.mj_setState(m, d, end, spec)  # the loop goes on from its own state
         chunks.append((start, targets))
