@@ -103,9 +103,10 @@ def test_the_controller_never_sees_mujoco():
         assert "MjData" not in text and ".data." not in text, name
 
 
-def test_a_diverging_command_stops_the_run_with_mujocos_warning():
+def test_a_diverging_command_stops_the_run_with_mujocos_warning(tmp_path, monkeypatch):
     """A NaN target makes MuJoCo warn (and zero it): the run stops after that tick, the logs before it kept
     (the diverging tick's samples are not: MuJoCo may have reset its state)."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working folder
     sim = Simulation.from_file(FLAT, {"run.duration": 2.0})
     step = sim.controller.step
 
@@ -122,7 +123,8 @@ def test_a_diverging_command_stops_the_run_with_mujocos_warning():
     assert sim.truth.n == 50 and np.isfinite(result.metrics["distance_m"])
 
 
-def test_a_nan_in_the_state_stops_the_run():
+def test_a_nan_in_the_state_stops_the_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working folder
     sim = Simulation.from_file(FLAT, {"run.duration": 2.0})
     for _ in range(3):
         sim.step_control()
