@@ -13,6 +13,14 @@ controller saw at the tick's start.
 
 The probes are instrumentation of the testbed, not sensors of the robot; they are added to the
 compiled model here (``add_probes``), next to the robot's own sensors of ``models/hylos.xml``.
+
+MuJoCo computes every sensor at every step, a probe with an interval too (between its samples it
+copies its last sample back out of its history), which cost about 5 % of the physics. So the loop
+steps a tick in segments (:func:`tick_segments`) and turns the sensor stage off
+(``mjDSBL_SENSOR``) on the steps where nothing is sampled: sensors are computed on the sample
+steps, where the probes take their samples, and on the tick's last step, whose values are what
+the robot's own sensors (encoders, wheel forces) read at the next tick. The trajectory and every
+reading are bit for bit those of computing them at every step: sensors do not act on the physics.
 """
 
 from __future__ import annotations
@@ -84,6 +92,26 @@ def add_probes(spec: mujoco.MjSpec, sample_dt: float, per_tick: int) -> None:
         s = spec.add_sensor(name=PREFIX + name, type=typ, objtype=objtype, objname=objname, **kw)
         s.nsample = per_tick
         s.interval = [sample_dt, -half_step]
+
+
+SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+def tick_segments(steps: int, latency: int, sample_steps: int) -> tuple[tuple[int, bool, bool], ...]:
+    """A control tick of ``steps`` physics steps cut into segments ``(n, sensors on, write targets
+    first)``: the sensors computed on the sample steps (every ``sample_steps`` from the tick's
+    first) and on the tick's last step, off on the others; the targets written before step
+    ``latency``. The segments' ``n`` add up to ``steps``.
+    """
+    if steps < 1 or sample_steps < 1 or not 0 <= latency <= steps:
+        raise ValueError(f"tick_segments({steps}, {latency}, {sample_steps}): need steps, sample_steps >= 1 "
+                         "and 0 <= latency <= steps")
+    on = set(range(0, steps, sample_steps)) | {steps - 1}
+    cuts = sorted({0, steps, latency} | on | {k + 1 for k in on})
+    out = [(b - a, a in on, a == latency) for a, b in zip(cuts, cuts[1:])]
+    if latency == steps:  # the targets act from the next tick on
+        out.append((0, True, True))
+    return tuple(out)
 
 
 class ProbeReader:

@@ -48,8 +48,8 @@ class _Group:
         self.members = members  # indices into the lock-step's worlds
         models = [sims[k].model for k in members]
         self.batch = mjb.Batch(models[0], len(members), nthread=nthread, persistent=True)
-        if len(members) > 1 or models[0] is not self.batch.model:
-            self.batch.set_models(models[0] if all(x is models[0] for x in models) else models)
+        # the batch reads the worlds' own models, whose sensor flag each tick's segments turn
+        self.batch.set_models(models[0] if all(x is models[0] for x in models) else models)
         self.ctrl = self.batch.bind("ctrl")
         for row, k in enumerate(members):  # each world's state, as its own MjData holds it
             mujoco.mj_getState(sims[k].model, sims[k].data, self.batch.state[row], SPEC)
@@ -108,27 +108,27 @@ class LockStep:
             return False
         for g in self.groups:
             mine = [(row, k) for row, k in enumerate(g.members) if k in live]
-            if not mine:
-                continue
-            # latency: the previous targets act for steps[0], then the new ones for steps[1];
-            # worlds of other timings step in their own calls
-            for phase in (0, 1):
-                calls: dict[int, list[tuple[int, int]]] = {}
-                for row, k in mine:
-                    if phase == 1:
-                        g.ctrl[row, sims[k].idx.ctrl] = sims[k].targets
-                    n = sims[k]._steps[phase]
-                    if n:
-                        calls.setdefault(n, []).append((row, k))
-                for n, rk in calls.items():
-                    rows = np.array([row for row, _ in rk], dtype=np.int32)
+            # worlds of one tick schedule (timing, latency, samples) step in the same calls, segment by
+            # segment: the targets written where the latency ends, the sensors on where they are read
+            schedules: dict[tuple, list[tuple[int, int]]] = {}
+            for row, k in mine:
+                schedules.setdefault(sims[k].segments, []).append((row, k))
+            for segments, rk in schedules.items():
+                for n, on, write in segments:
+                    rk = [(row, k) for row, k in rk if not self.done[k]]
+                    for row, k in rk:
+                        if write:
+                            g.ctrl[row, sims[k].idx.ctrl] = sims[k].targets
+                        sims[k]._opt.disableflags = sims[k]._sensor_flags[on]
+                    if not n or not rk:
+                        continue
                     try:
-                        g.batch.step(rows, nstep=n)
+                        g.batch.step(np.array([row for row, _ in rk], dtype=np.int32), nstep=n)
                     except mjb.SimulationError as exc:  # these worlds kept their state; the others stepped
                         for row in exc.ids:
                             k = g.members[int(row)]
                             self._stop(k, SimulationError(f"MuJoCo error: {g.batch.error(int(row))}", sims[k].time))
-                mine = [(row, k) for row, k in mine if not self.done[k]]
+            mine = [(row, k) for row, k in mine if not self.done[k]]
             for row, k in mine:
                 s = sims[k]
                 try:

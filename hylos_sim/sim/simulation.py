@@ -26,7 +26,7 @@ from ..control.loading import build_controller, class_name
 from ..control.ports import ControllerOutputError, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
-from ..plant.sampling import ProbeReader
+from ..plant.sampling import SENSORS_OFF, ProbeReader, tick_segments
 from ..plant.sensors import SensorSuite
 from ..scenario import Scenario, load_scenario
 from ..machine import available_memory
@@ -193,6 +193,10 @@ class Simulation:
         self.ticks = TickLog(self.n_ticks)
         self._probes.start(self.model, self.data)
         self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
+        self.segments = tick_segments(run.steps_per_control, run.latency_steps, run.steps_per_sample)
+        self._opt = self.model.opt
+        flags = int(self._opt.disableflags)
+        self._sensor_flags = (flags | SENSORS_OFF, flags)  # by "sensors on"
         self._warnings = np.zeros(len(WARNINGS), dtype=int)
         self._warning_index = np.array([int(w) for w in WARNINGS])
         # views of MuJoCo's arrays the loop reads every tick (an attribute access builds a new array each time)
@@ -224,17 +228,19 @@ class Simulation:
         The sensors are read and the targets computed at the tick's start; they act after
         ``run.latency`` (at once when it is zero). MuJoCo samples the probes while it steps
         (:mod:`.sampling`); the tick's samples go to the truth log and the inclinometer after.
+        MuJoCo's sensor stage runs only on the steps whose sensors are read (``self.segments``).
         The tick is :meth:`begin_tick`, the physics, :meth:`end_tick`: a lock-step batch
         (:mod:`.batch`) does the physics of many simulations at once between the two halves.
         """
         if not self.begin_tick():
             return False
-        m, d = self.model, self.data
-        before, after = self._steps
-        if before:
-            _step(m, d, before)
-        self._apply(self.targets)
-        _step(m, d, after)
+        m, d, opt, flags = self.model, self.data, self._opt, self._sensor_flags
+        for n, on, write in self.segments:  # the sensors computed where they are read (sampling.tick_segments)
+            if write:
+                self._apply(self.targets)
+            opt.disableflags = flags[on]
+            if n:
+                _step(m, d, n)
         return self.end_tick()
 
     def begin_tick(self) -> bool:
