@@ -182,10 +182,12 @@ def test_1_a_long_tick_is_stepped_in_chunks(monkeypatch):
     calls = []
     real = mujoco.mj_step
     monkeypatch.setattr(simmod.mujoco, "mj_step", lambda m, d, nstep=1: (calls.append(nstep), real(m, d, nstep=nstep)))
-    sim = simmod.Simulation.from_file(FLAT, {"run.duration": 0.5, "run.physics_dt": 1e-4})  # 1000 steps a tick
+    # 1000 steps a tick, one sample a tick: the sample step, 998 steps without sensors, the last step
+    sim = simmod.Simulation.from_file(FLAT, {"run.duration": 0.5, "run.physics_dt": 1e-4, "run.sample_rate": 10.0,
+                                             "recording.truth_rate": 10.0, "recording.scene_rate": 10.0})
     monkeypatch.setattr(simmod, "STEP_CHUNK", 300)
     sim.step_control()
-    assert calls == [300, 300, 300, 100]
+    assert calls == [1, 300, 300, 300, 98, 1]
 
 
 # --- 2. every run ends with a status --------------------------------------------------------------

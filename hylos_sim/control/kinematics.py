@@ -115,15 +115,20 @@ def euler_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
     return math.atan2(r[1][0], r[0][0]), psi, math.atan2(r[2][1], r[2][2])
 
 
-def decoupling_matrix(phi: float, psi: float) -> np.ndarray:
-    """D of eq. 17-18 (angular block): platform angular velocity in R from Euler rates.
+def decoupling_rows(phi: float, psi: float) -> vec3.Mat:
+    """D of eq. 17-18 (angular block): platform angular velocity in R from Euler rates, row tuples.
 
     ``omega = D @ (phi_dot, psi_dot, theta_dot)`` with
     omega_x = phi_dot - theta_dot sin(psi), omega_y = psi_dot cos(phi) + theta_dot cos(psi) sin(phi),
     omega_z = theta_dot cos(psi) cos(phi) - psi_dot sin(phi).
     """
     sf, cf, sp, cp = math.sin(phi), math.cos(phi), math.sin(psi), math.cos(psi)
-    return np.array([[1.0, 0.0, -sp], [0.0, cf, cp * sf], [0.0, -sf, cp * cf]])
+    return ((1.0, 0.0, -sp), (0.0, cf, cp * sf), (0.0, -sf, cp * cf))
+
+
+def decoupling_matrix(phi: float, psi: float) -> np.ndarray:
+    """D of eq. 17-18 as an array (:func:`decoupling_rows`)."""
+    return np.array(decoupling_rows(phi, psi))
 
 
 @dataclass
@@ -198,6 +203,7 @@ for _name, _size in FK_COLUMNS:
 FK_WIDTH = _at
 del _at, _name, _size
 FK_SHAPES = {"thigh_rot": (3, 3), "shank_rot": (3, 3), "steer_rot": (3, 3), "heading": (2, 3), "axle": (3, 3)}
+_FK_CUTS = tuple((name, FK_SLICES[name], FK_SHAPES.get(name)) for name, _ in FK_COLUMNS)  # (name, columns, shape or None)
 
 
 def _fk_map(params: RobotParams) -> np.ndarray:
@@ -255,17 +261,15 @@ def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> 
     The hip and knee axes are parallel, so every quantity of the reference is linear in the basis
     (1, cos alpha, sin alpha, cos(alpha + beta), sin(alpha + beta)): one product of that basis with
     a fixed map of the model (:func:`_fk_map`, made once per parameter set), cut into the named
-    columns of ``FK_COLUMNS``. 15 us a call against the reference's 70 us (timeit, mujoco 4.1.0, numpy
-    2.4.6), on a controller tick of about 100 us.
+    columns of ``FK_COLUMNS``. About 10 us a call against the reference's 70 us (timeit, mujoco
+    4.1.0, numpy 2.4.6).
     """
-    alpha = np.asarray(alpha, float)
-    angles = np.array([alpha, alpha + np.asarray(beta, float)])
-    basis = np.ones((len(alpha), 5))
-    basis[:, 1::2] = np.cos(angles).T
-    basis[:, 2::2] = np.sin(angles).T
+    cos, sin = math.cos, math.sin  # on four legs' floats, math is cheaper than numpy's calls
+    basis = np.array([(1.0, cos(a), sin(a), cos(a + b), sin(a + b))
+                      for a, b in zip(np.asarray(alpha, float).tolist(), np.asarray(beta, float).tolist())])
     out = (basis[:, None, :] @ param_constant(params, "fk", _fk_map))[:, 0]
-    n = len(alpha)
-    cols = {name: out[:, sl].reshape((n,) + FK_SHAPES.get(name, (sl.stop - sl.start,))) for name, sl in FK_SLICES.items()}
+    n = len(basis)
+    cols = {name: out[:, sl] if shape is None else out[:, sl].reshape((n,) + shape) for name, sl, shape in _FK_CUTS}
     return LegState(params.hip, axis=params.axis, **cols)
 
 
@@ -350,22 +354,26 @@ def least_eigenvector(a00: float, a01: float, a02: float, a11: float, a12: float
     return vec3.scale(best, 1.0 / math.sqrt(vec3.dot(best, best)))
 
 
-def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
-    """Unit normal of the least-squares plane through ``points`` (k, 3) (Sec. III-D, Fig. 2): the
-    direction of least spread of the points about their centre.
-
-    Oriented so that n . up > 0 (``up`` defaults to +z of the points' frame).
-    """
-    pts = np.asarray(points, float).tolist()
-    k = len(pts)
+def plane_normal(points: list) -> Vec:
+    """Unit normal of the least-squares plane through ``points`` (floats, k x 3) (Sec. III-D,
+    Fig. 2): the direction of least spread of the points about their centre, with n_z >= 0."""
+    k = len(points)
     sx = sy = sz = sxx = sxy = sxz = syy = syz = szz = 0.0
-    for x, y, z in pts:
+    for x, y, z in points:
         sx, sy, sz = sx + x, sy + y, sz + z
         sxx, sxy, sxz, syy, syz, szz = sxx + x * x, sxy + x * y, sxz + x * z, syy + y * y, syz + y * z, szz + z * z
     mx, my, mz = sx / k, sy / k, sz / k  # the scatter about the centre: sum p p^T - k m m^T
     n = least_eigenvector(sxx - sx * mx, sxy - sx * my, sxz - sx * mz, syy - sy * my, syz - sy * mz, szz - sz * mz)
-    flip = n[2] < 0 if up is None else vec3.dot(n, tuple(np.asarray(up, float).tolist())) < 0
-    return -np.array(n) if flip else np.array(n)
+    return (-n[0], -n[1], -n[2]) if n[2] < 0 else n
+
+
+def average_plane_normal(points: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """Unit normal of the least-squares plane through ``points`` (k, 3) (:func:`plane_normal`),
+    oriented so that n . up > 0 (``up`` defaults to +z of the points' frame)."""
+    n = plane_normal(np.asarray(points, float).tolist())
+    if up is not None and vec3.dot(n, tuple(np.asarray(up, float).tolist())) < 0:
+        return -np.array(n)
+    return np.array(n)
 
 
 def centre_of_mass(params: RobotParams, state: LegState) -> np.ndarray:
@@ -375,8 +383,15 @@ def centre_of_mass(params: RobotParams, state: LegState) -> np.ndarray:
     shank and wheel assembly, with o_k the link frame's origin (hip, knee, wheel centre) and c_k its
     local centre of mass (the legs' sums come with the kinematics, ``state.mass_moment``).
     """
-    total = params.platform_mass * params.platform_com + state.mass_moment.sum(axis=0)
-    return total / params.total_mass
+    return np.array(com_floats(params, state))
+
+
+def com_floats(params: RobotParams, state: LegState) -> Vec:
+    """:func:`centre_of_mass` as floats."""
+    mp, (cx, cy, cz) = param_constant(params, "platform_moment", lambda p: (p.platform_mass, tuple(p.platform_com.tolist())))
+    k = 1.0 / params.total_mass
+    sx, sy, sz = (sum(c) for c in zip(*state.mass_moment.tolist()))  # the legs' moments
+    return ((mp * cx + sx) * k, (mp * cy + sy) * k, (mp * cz + sz) * k)
 
 
 def ground_angles(normal: np.ndarray, yaw=0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -19,22 +19,37 @@ through the leg Jacobian and the links' gravity (``torques``, :func:`forces_from
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .kinematics import GRAVITY, LegState, RobotParams  # noqa: F401 (GRAVITY: for callers)
-from .posture import normal_forces  # noqa: F401 (part of this module's interface)
+from .posture import TWIST_MODE, normal_forces  # noqa: F401 (normal_forces: part of this module's interface)
 
 
 
 def twist_vector(points: np.ndarray) -> np.ndarray:
     """Unit twist vector (4,) of four contacts (4, 3) in R: orthogonal to span{1, x_i, y_i}.
 
-    Sign: positive on fl (so that it is +-1/2 like ``TWIST_MODE`` for a rectangle).
+    Closed form: with A the 4 x 3 matrix of rows (1, x_i, y_i), t_i = (-1)^i det(A without row i)
+    is orthogonal to A's columns (each A^T t entry is the determinant of a 4 x 4 matrix with a
+    repeated column), and det(A without row i) is twice the signed area of the triangle of the
+    other three contacts. Sign: positive on fl (so that it is +-1/2 like ``TWIST_MODE`` for a
+    rectangle). Where the contacts' plan view is degenerate (three of them collinear and the
+    fourth too: no plane, no twist) it is ``TWIST_MODE``.
     """
-    a = np.column_stack([np.ones(len(points)), points[:, 0], points[:, 1]])
-    q, _ = np.linalg.qr(a, mode="complete")
-    t = q[:, 3]
-    return t if t[0] >= 0 else -t
+    (x0, y0, _), (x1, y1, _), (x2, y2, _), (x3, y3, _) = np.asarray(points, float).tolist()
+
+    def area2(xa, ya, xb, yb, xc, yc):  # det [[1, xa, ya], [1, xb, yb], [1, xc, yc]]
+        return (xb - xa) * (yc - ya) - (xc - xa) * (yb - ya)
+
+    t = (area2(x1, y1, x2, y2, x3, y3), -area2(x0, y0, x2, y2, x3, y3),
+         area2(x0, y0, x1, y1, x3, y3), -area2(x0, y0, x1, y1, x2, y2))
+    norm = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2] + t[3] * t[3])
+    if not norm > 1e-12:
+        return TWIST_MODE.copy()
+    k = (1.0 if t[0] >= 0 else -1.0) / norm
+    return np.array([t[0] * k, t[1] * k, t[2] * k, t[3] * k])
 
 
 def twist_force(fn: np.ndarray, points: np.ndarray) -> float:

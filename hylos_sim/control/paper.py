@@ -34,8 +34,8 @@ from ..config import Config, field, load_config, to_dict
 from . import vec3
 from .inverse_velocity import inverse_velocity
 from .levelling import GRAVITY, TwistLevelling, fill_unread, forces_from_efforts, gain_bound, normal_forces
-from .kinematics import decoupling_matrix, ground_angles, leg_kinematics, wheel_axle
-from .posture import TWIST_MODE, Posture, desired_posture, estimate_normals, measure_posture, plane_residual, tilt_matrix, twist_load
+from .kinematics import decoupling_rows, ground_angles, leg_kinematics, wheel_axle
+from .posture import TWIST_MODE, Posture, desired_posture, estimate_normals, measure_posture, plane_residual, tilt_matrix, tilt_rows, twist_load
 from .ports import ControlOutput, ControllerContext, Measurement
 from .trajectory import trajectory_feedback, wrap_angle
 
@@ -149,7 +149,7 @@ class PaperController:
         u_d, u_d_dot = self.path.sample(meas.time)
         vt, err = trajectory_feedback(u, u_d, u_d_dot, self.kt, cfg.feedforward_path)
 
-        tilt = tilt_matrix(meas.phi, meas.psi)
+        tilt = tilt_rows(meas.phi, meas.psi)
         vx, vy, theta_dot = vt.tolist()
         if cfg.posture:
             # eq. 19: p_dot = Kp (p_d - p), p = (phi, psi, zg, x_1..x_4)
@@ -159,7 +159,7 @@ class PaperController:
             if cfg.feedforward_slope:
                 p_dot[0], p_dot[1] = np.add(p_dot[:2], self._slope_rate(normals[0], tilt)).tolist()
             rates = (p_dot[0], p_dot[1], theta_dot)
-            v = vec3.tmatvec(tilt.tolist(), (vx, vy, p_dot[2]))  # zg_dot ~ v_z (eq. 20)
+            v = vec3.tmatvec(tilt, (vx, vy, p_dot[2]))  # zg_dot ~ v_z (eq. 20)
             x_dot, leg_rates = p_dot[3:], None
             normal_rate = self._contact_keeping(points, normals, meas.forces)
             level = self.levelling.rate(fn, points) if self.levelling is not None else None
@@ -167,10 +167,10 @@ class PaperController:
                 normal_rate = level if normal_rate is None else normal_rate + level
         else:
             rates = (0.0, 0.0, theta_dot)
-            v = vec3.tmatvec(tilt.tolist(), (vx, vy, 0.0))
+            v = vec3.tmatvec(tilt, (vx, vy, 0.0))
             hold = cfg.hold_gain * (p.home - np.stack([meas.alpha, meas.beta], -1))
             x_dot, leg_rates, normal_rate = None, hold, None
-        w = vec3.matvec(decoupling_matrix(meas.phi, meas.psi).tolist(), rates)  # eq. 17-18, 24
+        w = vec3.matvec(decoupling_rows(meas.phi, meas.psi), rates)  # eq. 17-18, 24
         sol = inverse_velocity(p, legs, normals, v, w, x_dot, self.gamma_target, cfg.min_contact_speed, leg_rates,
                                normal_rate)
         self.gamma_target = sol.gamma
@@ -227,9 +227,9 @@ class PaperController:
             rate -= cfg.contact_gain * plane_residual(points, normals)
         return rate if np.any(rate) else None
 
-    def _slope_rate(self, normal: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+    def _slope_rate(self, normal: np.ndarray, tilt: vec3.Mat) -> np.ndarray:
         """Feedforward (beyond the paper): the rate of the ground's roll and pitch from the contact plane."""
-        pitch, roll = ground_angles(tilt @ normal)  # ground normal in the yaw-aligned world frame
+        pitch, roll = ground_angles(np.array(vec3.matvec(tilt, tuple(normal.tolist()))))  # ground normal in the yaw-aligned world frame
         slope = (float(roll), float(pitch))
         prev, self.prev_slope = self.prev_slope, slope
         if prev is None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import vec3
-from .kinematics import LegState, RobotParams, average_plane_normal, centre_of_mass, contact_points, cross, param_constant
+from .kinematics import LegState, RobotParams, centre_of_mass, com_floats, contact_points, cross, param_constant, plane_normal
 
 SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
 STABILITY_CANDIDATES = 17  # shifts tried by the stability rule
@@ -40,10 +40,15 @@ class Posture:
         return v
 
 
+def tilt_rows(phi: float, psi: float) -> vec3.Mat:
+    """Ry(psi) Rx(phi), the platform's attitude without its yaw, as row tuples of floats."""
+    sf, cf, sp, cp = math.sin(phi), math.cos(phi), math.sin(psi), math.cos(psi)
+    return ((cp, sp * sf, sp * cf), (0.0, cf, -sf), (-sp, cp * sf, cp * cf))
+
+
 def tilt_matrix(phi: float, psi: float) -> np.ndarray:
     """Ry(psi) Rx(phi): the platform's attitude without its yaw."""
-    sf, cf, sp, cp = math.sin(phi), math.cos(phi), math.sin(psi), math.cos(psi)
-    return np.array([[cp, sp * sf, sp * cf], [0.0, cf, -sf], [-sp, cp * sf, cp * cf]])
+    return np.array(tilt_rows(phi, psi))
 
 
 def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float, mode: str,
@@ -60,7 +65,7 @@ def estimate_normals(params: RobotParams, legs: LegState, phi: float, psi: float
     static friction holds the robot on a slope the force balances gravity and points up (measured
     13-15 deg from the normal on a 15 deg side slope, tests/test_options.py).
     """
-    n = average_plane_normal(legs.centre)  # legs hang below: +z of R is up
+    n = plane_normal(legs.centre.tolist())  # legs hang below: +z of R is up
     normals = np.array([n] * len(legs.centre))
     if mode == "per_wheel" and forces is not None and sigma is not None:
         t = cross(sigma, normals)
@@ -120,8 +125,10 @@ def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: floa
     With the tilt T = Ry(psi) Rx(phi), the horizontal projection of a vector r of R is (T r)[:2];
     the platform's x axis projects to e = T[:2, 0].
     """
-    (t0, t1, _) = tilt_matrix(phi, psi).tolist()
-    r = (centre_of_mass(params, legs) - points.sum(axis=0) * (1.0 / len(points))).tolist()
+    (t0, t1, _) = tilt_rows(phi, psi)
+    com, k = com_floats(params, legs), 1.0 / len(points)
+    sx, sy, sz = (sum(c) for c in zip(*points.tolist()))
+    r = (com[0] - sx * k, com[1] - sy * k, com[2] - sz * k)
     gx, gy = vec3.dot(t0, r), vec3.dot(t1, r)  # the gap projected on the horizontal
     ex, ey = t0[0], t1[0]
     gap = (gx * ex + gy * ey) / max(ex * ex + ey * ey, 1e-9)
@@ -174,7 +181,7 @@ def pressure_shift(params: RobotParams, points: np.ndarray, fn: np.ndarray, phi:
     total = float(np.sum(fn))
     if total <= 1e-6:
         return 0.0
-    (t0, t1, _) = tilt_matrix(phi, psi).tolist()
+    (t0, t1, _) = tilt_rows(phi, psi)
     r = (fn @ points / total - points.mean(axis=0)).tolist()
     gx, gy = vec3.dot(t0, r), vec3.dot(t1, r)
     ex, ey = t0[0], t1[0]

@@ -8,6 +8,8 @@ The reference starts at the start pose, waits ``start_delay`` s, then moves at `
 
 from __future__ import annotations
 
+import bisect
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,6 +103,7 @@ class ReferencePath:
         self.wz = np.gradient(self.theta, t) if len(t) > 1 else np.zeros_like(x)
         self._pose = np.stack([self.x, self.y, self.theta], axis=1)
         self._rate = np.stack([self.vx, self.vy, self.wz], axis=1)
+        self._times, self._poses = self.t.tolist(), self._pose.tolist()  # floats for sample(), once a tick
         self._tree = None
 
     @property
@@ -109,12 +112,13 @@ class ReferencePath:
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(x_d, y_d, theta_d) and (dx_d/dt, dy_d/dt, dtheta_d/dt) at time t."""
-        i = int(np.searchsorted(self.t, t))
-        if i <= 0 or i >= len(self.t):  # before the start or after the end: held
+        times = self._times
+        i = bisect.bisect_left(times, t)  # as np.searchsorted(self.t, t)
+        if i <= 0 or i >= len(times):  # before the start or after the end: held
             return self._pose[0 if i <= 0 else -1].copy(), np.zeros(3)
-        t0, t1 = self.t[i - 1], self.t[i]
-        p0, p1 = self._pose[i - 1], self._pose[i]
-        return p0 + (p1 - p0) * ((t - t0) / (t1 - t0)), self._rate[i - 1].copy()
+        t0, t1 = times[i - 1], times[i]
+        f = (t - t0) / (t1 - t0)
+        return np.array([a + (b - a) * f for a, b in zip(self._poses[i - 1], self._poses[i])]), self._rate[i - 1].copy()
 
     def _polyline(self) -> tuple[np.ndarray, "cKDTree | None"]:  # noqa: F821 (scipy is imported when needed)
         """The path's distinct vertices and a k-d tree of them (None for a single point), built once."""
