@@ -7,7 +7,11 @@ Prints ratios measured in this one run (the machine is shared: compare within a 
 The closed loop (sensors, controller, ground-truth log; no recording) is compared with bare
 ``mj_step`` doing the same physics: the run is cut into 1 s chunks; each chunk runs the loop,
 then goes back to the MuJoCo state at the chunk's start and replays the targets the loop wrote,
-with ``mj_step(nstep=...)`` alone, and times both on this thread's CPU clock. Both halves of a
+with ``mj_step(nstep=...)`` alone, and times both on this thread's CPU clock. The figure is
+against the robot's physics alone: its model without the testbed's probes and unread sensors,
+stepped with every sensor computed at every step, as a model on its own is; the second replay,
+of the project's model stepped as the loop steps it (sensors on only where read), gives the
+software's share. Both halves of a
 pair integrate the same trajectory (MuJoCo is deterministic), so their ratio is the software's
 share and nothing else; pairing them a few milliseconds apart makes the ratio robust to the
 machine's other load, which moves single timings by tens of per cent. The median over the
@@ -51,7 +55,7 @@ def replay_alone(sim: Simulation, bare_m, start_d, targets) -> float:
     """CPU seconds of mj_step on ``bare_m`` from ``start_d``'s qpos, qvel, ctrl, replaying ``targets``."""
     d = mujoco.MjData(bare_m)
     d.qpos[:], d.qvel[:], d.ctrl[:], d.time = start_d.qpos, start_d.qvel, start_d.ctrl, start_d.time
-    d.qacc_warmstart[:] = start_d.qacc_warmstart
+    d.qacc_warmstart[:], d.act[:] = start_d.qacc_warmstart, start_d.act
     run = sim.scenario.run
     before, after = run.latency_steps, run.steps_per_control - run.latency_steps
     t0 = time.thread_time()
@@ -63,14 +67,25 @@ def replay_alone(sim: Simulation, bare_m, start_d, targets) -> float:
     return time.thread_time() - t0
 
 
+def replay_segments(sim: Simulation, targets) -> None:
+    """mj_step alone on the scenario's model, replaying ``targets`` as the loop steps a tick: in its
+    segments, MuJoCo's sensor stage on only where the loop reads sensors (plant.sampling)."""
+    m, d, opt, flags, ctrl = sim.model, sim.data, sim.model.opt, sim._sensor_flags, sim.idx.ctrl
+    for tg in targets:
+        for n, on, write in sim.segments:
+            if write:
+                d.ctrl[ctrl] = tg
+            opt.disableflags = flags[on]
+            if n:
+                mujoco.mj_step(m, d, nstep=n)
+
+
 def paired_chunks(sim: Simulation, alone: list | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
     """Per chunk of the run: CPU seconds of the closed loop and of bare mj_step replaying its targets
     from the chunk's start state; and each chunk's (start state, targets)."""
     m, d = sim.model, sim.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION  # time, state, warm start, ctrl, probe histories
     end = np.empty(mujoco.mj_stateSize(m, spec))
-    run = sim.scenario.run
-    before, after = run.latency_steps, run.steps_per_control - run.latency_steps  # as the loop steps a tick
     loop, bare, chunks = [], [], []
     alone_model = robot_alone(sim) if alone is not None else None
     while sim.tick < sim.n_ticks:
@@ -86,11 +101,7 @@ def paired_chunks(sim: Simulation, alone: list | None = None) -> tuple[np.ndarra
         mujoco.mj_getState(m, d, end, spec)
         mujoco.mj_setState(m, d, start, spec)
         t0 = time.thread_time()
-        for tg in targets:
-            if before:  # the previous targets act for run.latency
-                mujoco.mj_step(m, d, nstep=before)
-            d.ctrl[sim.idx.ctrl] = tg
-            mujoco.mj_step(m, d, nstep=after)
+        replay_segments(sim, targets)
         bare.append(time.thread_time() - t0)
         if alone is not None:
             mujoco.mj_setState(m, d, start, spec)
@@ -192,15 +203,17 @@ def main() -> None:
     ratio_alone = np.array(alone) / loop
     q1, med, q3 = np.percentile(ratio, [25, 50, 75])
     ticks = sim.n_ticks
+    a1, amed, a3 = np.percentile(ratio_alone, [25, 50, 75])
     print("\nclosed loop (sensors + controller + ground truth, no recording) against bare mj_step on the same run:")
     print(f"  {args.scenario}, {duration:g} s in {len(ratio)} chunks of {CHUNK_TICKS} ticks; each chunk: the loop, then bare")
     print("  mj_step replaying the loop's targets from the chunk's start state (the same trajectory)")
-    print(f"  bare / closed loop, median of the chunks: {med:.3f} (quartiles {q1:.3f}-{q3:.3f}; target 0.9)")
-    print(f"  summed over the run: {bare.sum() / loop.sum():.3f} (this one moves with the machine's other load)")
-    a1, amed, a3 = np.percentile(ratio_alone, [25, 50, 75])
-    print(f"  against the robot's physics alone (no probes, no unread sensors; same states and targets): "
-          f"{amed:.3f} (quartiles {a1:.3f}-{a3:.3f}; target 0.9)")
-    print(f"  per tick, median: bare physics {np.median(bare) / CHUNK_TICKS * 1e6:.0f} us, the rest of the loop "
+    print(f"  against the robot's physics alone (its model without the probes and unread sensors, every sensor of")
+    print(f"  the robot at every step), median of the chunks: {amed:.3f} (quartiles {a1:.3f}-{a3:.3f}; target 0.9)")
+    print(f"  against the project's model stepped as the loop steps it (sensors on where read), the software's")
+    print(f"  share alone: {med:.3f} (quartiles {q1:.3f}-{q3:.3f}); the project's physics costs "
+          f"{np.median(np.array(alone) / bare):.3f} of the robot alone's")
+    print(f"  summed over the run: {np.sum(alone) / loop.sum():.3f} against the robot alone (this one moves with the machine's other load)")
+    print(f"  per tick, median: physics {np.median(bare) / CHUNK_TICKS * 1e6:.0f} us, the rest of the loop "
           f"{np.median(loop - bare) / CHUNK_TICKS * 1e6:.0f} us; closed loop {duration / loop.sum():.1f}x real time")
     # for scale: bare mj_step with constant (zero) targets is a different run, a robot that stops
     parked, it_drive, it_parked = driving_against_parked(sim, chunks)

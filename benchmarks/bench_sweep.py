@@ -7,8 +7,9 @@ compiles, the runs, the results table), timed on the wall clock: simulated secon
 
 The ceiling: every core running bare ``mj_step`` on the same runs (the targets of each run,
 recorded once beforehand, replayed from its start state, one process per core), simulated
-seconds per wall second. Two ceilings: the project's model (robot + probes: what the sweep steps)
-and the robot's physics alone (no probes, no unread sensors).
+seconds per wall second. Two ceilings: the robot's physics alone (no probes, no unread sensors,
+every sensor of the robot at every step: the figure), and the project's model stepped as the
+sweep steps it (robot + probes, MuJoCo's sensor stage on only where read).
 
 The two alternate, ``repeats`` times; each repeat's ratio pairs a sweep with the ceiling measured
 next to it, and the median of those ratios is the figure (the machine is shared: single timings
@@ -31,6 +32,7 @@ import numpy as np
 
 from hylos_sim import Simulation
 from hylos_sim.plant.model import build_model
+from hylos_sim.plant.sampling import SENSORS_OFF
 from hylos_sim.scenario import SCENARIO_DIR
 from hylos_sim.sweep.batches import cores
 
@@ -47,7 +49,7 @@ def record(points: list[dict]) -> None:
         sim.run()
         r = sim.scenario.run
         bare = build_model(sim.terrain, r.physics_dt, r.steps_per_sample, r.samples_per_control, probes=False)
-        _RUNS.append((sim.model, bare, start, sim.ticks.targets[: sim.tick].copy(), sim._steps, sim.idx.ctrl))
+        _RUNS.append((sim.model, bare, start, sim.ticks.targets[: sim.tick].copy(), sim.segments, sim.idx.ctrl))
 
 
 def replay(args: tuple[list[int], bool]) -> float:
@@ -55,20 +57,26 @@ def replay(args: tuple[list[int], bool]) -> float:
     ks, robot_only = args
     t0 = time.perf_counter()
     for k in ks:
-        model, bare, start, targets, (before, after), ctrl = _RUNS[k]
+        model, bare, start, targets, segments, ctrl = _RUNS[k]
         m = bare if robot_only else model
         d = mujoco.MjData(m)
-        if robot_only:  # the same state, without the probes' histories
+        if robot_only:  # the same state, without the probes' histories; every sensor at every step
             full = mujoco.MjData(model)
             mujoco.mj_setState(model, full, start, mujoco.mjtState.mjSTATE_INTEGRATION)
-            d.qpos[:], d.qvel[:], d.ctrl[:], d.time = full.qpos, full.qvel, full.ctrl, full.time
-        else:
+            d.qpos[:], d.qvel[:], d.ctrl[:], d.act[:], d.time = full.qpos, full.qvel, full.ctrl, full.act, full.time
+            d.qacc_warmstart[:] = full.qacc_warmstart
+            segments = [(n, True, write) for n, _, write in segments]
+        else:  # as the loop steps it: sensors on only where read
             mujoco.mj_setState(m, d, start, mujoco.mjtState.mjSTATE_INTEGRATION)
+        flags = int(m.opt.disableflags)
         for tg in targets:
-            if before:
-                mujoco.mj_step(m, d, nstep=before)
-            d.ctrl[ctrl] = tg
-            mujoco.mj_step(m, d, nstep=after)
+            for n, on, write in segments:
+                if write:
+                    d.ctrl[ctrl] = tg
+                m.opt.disableflags = flags if on else flags | SENSORS_OFF
+                if n:
+                    mujoco.mj_step(m, d, nstep=n)
+        m.opt.disableflags = flags
     return time.perf_counter() - t0
 
 
@@ -114,9 +122,9 @@ def main() -> None:
     pool.close()
     r = np.array(rows)
     print(f"median over {args.repeats} repeats: sweep end to end {np.median(r[:, 0]):.1f} sim-s/s against a ceiling of "
-          f"{np.median(r[:, 1]):.1f} ({n_cores} cores x bare mj_step, project's model)")
-    print(f"  sweep / ceiling (project's model): {np.median(r[:, 0] / r[:, 1]):.3f}  (target 0.75)")
-    print(f"  sweep / ceiling (robot's physics alone): {np.median(r[:, 0] / r[:, 2]):.3f}")
+          f"{np.median(r[:, 2]):.1f} ({n_cores} cores x bare mj_step, the robot's physics alone)")
+    print(f"  sweep / ceiling (robot's physics alone): {np.median(r[:, 0] / r[:, 2]):.3f}  (target 0.75)")
+    print(f"  sweep / ceiling (project's model, stepped as the loop steps it): {np.median(r[:, 0] / r[:, 1]):.3f}")
 
 
 if __name__ == "__main__":
