@@ -121,13 +121,18 @@ class ReferencePath:
         return np.array([a + (b - a) * f for a, b in zip(self._poses[i - 1], self._poses[i])]), self._rate[i - 1].copy()
 
     def _polyline(self) -> tuple[np.ndarray, "cKDTree | None"]:  # noqa: F821 (scipy is imported when needed)
-        """The path's distinct vertices and a k-d tree of them (None for a single point), built once."""
+        """The path's distinct vertices and a k-d tree of them, built once; no tree (None) for a
+        single point or a straight path, whose vertices are then its two ends (:func:`_straight`)."""
         if self._tree is None:
             pts = np.stack([self.x, self.y], axis=1)
             pts = pts[np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9])]
-            from scipy.spatial import cKDTree  # scipy (0.4 s to import) only when a path is queried
+            ends = _straight(pts)
+            if ends is not None or len(pts) < 2:
+                self._tree = (pts if ends is None else ends, None)
+            else:
+                from scipy.spatial import cKDTree  # scipy (0.4 s to import) only for a curved path
 
-            self._tree = (pts, cKDTree(pts) if len(pts) >= 2 else None)
+                self._tree = (pts, cKDTree(pts))
         return self._tree
 
     def cross_track(self, x, y) -> np.ndarray:
@@ -138,9 +143,12 @@ class ReferencePath:
         """
         pts, tree = self._polyline()
         q = np.stack([np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(y, float))], axis=1)
-        if tree is None:
+        if len(pts) < 2:
             return np.hypot(*(q - pts[0]).T)
-        _, i = tree.query(q)
+        if tree is None:  # one straight segment: its two ends are "the nearest vertex and the next"
+            i = np.ones(len(q), int)
+        else:
+            _, i = tree.query(q)
         best = np.full(len(q), np.inf)
         for lo in (i - 1, i):  # the two segments at the nearest vertex
             lo = np.clip(lo, 0, len(pts) - 2)
@@ -149,6 +157,25 @@ class ReferencePath:
             s = np.clip(np.einsum("ij,ij->i", q - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
             best = np.minimum(best, np.hypot(*(q - (a + s[:, None] * e)).T))
         return best
+
+
+STRAIGHT_TOL = 1e-9  # m: vertices this close to one line make a straight path
+
+
+def _straight(pts: np.ndarray) -> np.ndarray | None:
+    """The two ends (2, 2) of a polyline whose vertices (k, 2) all lie on one line (within
+    STRAIGHT_TOL), back and forth along it included; None for a curved one (or a single point).
+    Distances to the polyline are then distances to that one segment, exactly."""
+    if len(pts) < 2:
+        return None
+    d = pts - pts[0]
+    far = d[np.argmax(np.einsum("ij,ij->i", d, d))]
+    length = float(np.hypot(*far))
+    u = far / length
+    if np.max(np.abs(d[:, 0] * u[1] - d[:, 1] * u[0])) > STRAIGHT_TOL:
+        return None
+    along = d @ u
+    return pts[0] + np.outer([along.min(), along.max()], u)
 
 
 def _timed(s_xy: np.ndarray, heading: np.ndarray, durations: np.ndarray, delay: float) -> ReferencePath:
