@@ -53,6 +53,52 @@ class _Group:
         self.ctrl = self.batch.bind("ctrl")
         for row, k in enumerate(members):  # each world's state, as its own MjData holds it
             mujoco.mj_getState(sims[k].model, sims[k].data, self.batch.state[row], SPEC)
+        self._plans: dict[tuple, list] = {}
+
+    def _plan(self, sims: list[Simulation], mine: list[tuple[int, int]]) -> list:
+        """Per tick schedule of the worlds ``mine`` (row, k): (segments, rows or None for all, the
+        worlds' (row, k, option struct, flags, ctrl indices)); made once per set of live worlds."""
+        key = tuple(row for row, _ in mine)
+        plan = self._plans.get(key)
+        if plan is None:
+            by: dict[tuple, list[tuple[int, int]]] = {}
+            for row, k in mine:
+                by.setdefault(sims[k].segments, []).append((row, k))
+            whole = len(mine) == len(self.members) and len(by) == 1
+            plan = self._plans[key] = [
+                (segments, None if whole else np.array([row for row, _ in rk], dtype=np.int32),
+                 [(row, k, sims[k]._opt, sims[k]._sensor_flags, sims[k].idx.ctrl) for row, k in rk])
+                for segments, rk in by.items()]
+        return plan
+
+    def physics(self, sims: list[Simulation], mine: list[tuple[int, int]], lock: "LockStep") -> None:
+        """One tick's physics of the worlds ``mine`` (row, k), segment by segment as each world's
+        own loop steps it (:attr:`.Simulation.segments`): the targets written where the latency
+        ends, the sensor stage on where sensors are read. Worlds of one schedule (timing, latency,
+        samples) step in the same calls; a world MuJoCo refuses stops, the others go on."""
+        for segments, rows, worlds in self._plan(sims, mine):
+            self._segments(sims, segments, rows, worlds, lock, 0)
+
+    def _segments(self, sims, segments, rows, worlds, lock: "LockStep", first: int) -> None:
+        for i in range(first, len(segments)):
+            n, on, write = segments[i]
+            for row, k, opt, flags, ctrl in worlds:
+                if write:
+                    self.ctrl[row, ctrl] = sims[k].targets
+                opt.disableflags = flags[on]
+            if not n:
+                continue
+            try:
+                self.batch.step(rows, nstep=n)
+            except mjb.SimulationError as exc:  # these worlds kept their state; the others stepped
+                for row in exc.ids:
+                    k = self.members[int(row)]
+                    lock._stop(k, SimulationError(f"MuJoCo error: {self.batch.error(int(row))}", sims[k].time))
+                left = [(row, k) for row, k, *_ in worlds if not lock.done[k]]
+                if left:  # the rest of the tick without them
+                    ((_, rows, worlds),) = self._plan(sims, left)
+                    self._segments(sims, segments, rows, worlds, lock, i + 1)
+                return
 
 
 class LockStep:
@@ -108,26 +154,8 @@ class LockStep:
             return False
         for g in self.groups:
             mine = [(row, k) for row, k in enumerate(g.members) if k in live]
-            # worlds of one tick schedule (timing, latency, samples) step in the same calls, segment by
-            # segment: the targets written where the latency ends, the sensors on where they are read
-            schedules: dict[tuple, list[tuple[int, int]]] = {}
-            for row, k in mine:
-                schedules.setdefault(sims[k].segments, []).append((row, k))
-            for segments, rk in schedules.items():
-                for n, on, write in segments:
-                    rk = [(row, k) for row, k in rk if not self.done[k]]
-                    for row, k in rk:
-                        if write:
-                            g.ctrl[row, sims[k].idx.ctrl] = sims[k].targets
-                        sims[k]._opt.disableflags = sims[k]._sensor_flags[on]
-                    if not n or not rk:
-                        continue
-                    try:
-                        g.batch.step(np.array([row for row, _ in rk], dtype=np.int32), nstep=n)
-                    except mjb.SimulationError as exc:  # these worlds kept their state; the others stepped
-                        for row in exc.ids:
-                            k = g.members[int(row)]
-                            self._stop(k, SimulationError(f"MuJoCo error: {g.batch.error(int(row))}", sims[k].time))
+            if mine:
+                g.physics(sims, mine, self)
             mine = [(row, k) for row, k in mine if not self.done[k]]
             for row, k in mine:
                 s = sims[k]
