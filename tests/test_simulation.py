@@ -118,3 +118,30 @@ def test_a_nan_in_the_state_stops_the_run(tmp_path, monkeypatch):
         sim.step_control()
     assert err.value.time == pytest.approx(0.4)  # the tick's end, not the clock MuJoCo reset
     assert sim.data.time < 0.35 and sim.time == pytest.approx(0.4) and sim.result().metrics["sim_time_s"] == pytest.approx(0.4)
+
+
+def test_every_rise_of_a_warning_count_stops_the_tick_past_the_fast_path():
+    """_check_warnings skips the comparison while MuJoCo's counts are those of the last check: a count
+    already there before the first tick, one that rises on a later tick, and a second rise after a
+    first was reported each still stop the tick; counts that did not rise stop nothing."""
+    import mujoco
+
+    W = mujoco.mjtWarning
+    sim = Simulation.from_file(FLAT, {"run.duration": 2.0})
+    sim.data.warning[W.mjWARN_INERTIA].number = 1  # counted before the run: the first tick stops
+    with pytest.raises(SimulationError, match="INERTIA"):
+        sim.step_control()
+    for _ in range(4):  # the same counts: reported once, not again
+        assert sim.step_control()
+    sim.data.warning[W.mjWARN_CONTACTFULL].number += 1  # a rise between two ticks
+    with pytest.raises(SimulationError, match="CONTACTFULL") as err:
+        sim.step_control()
+    assert err.value.time == pytest.approx(0.6)
+    assert sim.step_control()
+    sim.data.warning[W.mjWARN_CONTACTFULL].number -= 1  # a count that falls (MuJoCo's reset) stops nothing
+    assert sim.step_control()
+    sim.data.warning[W.mjWARN_CONTACTFULL].number += 1  # back up to the count already reported
+    assert sim.step_control()
+    sim.data.warning[W.mjWARN_CONTACTFULL].number += 1  # above it
+    with pytest.raises(SimulationError, match="CONTACTFULL"):
+        sim.step_control()

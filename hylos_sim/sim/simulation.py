@@ -201,8 +201,10 @@ class Simulation:
         self._warning_index = np.array([int(w) for w in WARNINGS])
         # views of MuJoCo's arrays the loop reads every tick (an attribute access builds a new array each time)
         self._warning_counts = self.data.warning.number  # MuJoCo counts into it
+        self._warnings_seen: bytes | None = None  # all of MuJoCo's counts at the last check (_check_warnings)
         self._ctrl = self.data.ctrl
         self._dt = float(self.model.opt.timestep)
+        self._tick_span = sum(self._steps) * self._dt  # s: a tick's physics steps (the warnings' stop time)
         self.log = RunLog(sc, self.model, self.terrain, self.path, self.params, self.idx, self.truth, self.ticks,
                           float(self.data.time))
         self._platform_R = self.data.xmat[self.idx.platform]
@@ -259,9 +261,8 @@ class Simulation:
     def end_tick(self) -> bool:
         """The tick's second half, after its physics steps: stop conditions, probes, logs (True: done)."""
         d, start = self.data, self._tick_start
-        before, after = self._steps
         # before reading the probes: MuJoCo resets the state (and its clock) on a divergence
-        self._check_warnings(start + (before + after) * self._dt)
+        self._check_warnings(start + self._tick_span)
         self.log.time = float(d.time)
         times, samples = self._probes.read(d)
         if abs(times[0] - start) > 0.25 * self._dt:
@@ -289,7 +290,16 @@ class Simulation:
         MuJoCo checks qpos, qvel, qacc and ctrl at every step: a NaN or a divergence (from the
         physics or from a target) raises its warning, and it resets the state (a bad ctrl is zeroed),
         so the warning is what to watch.
+
+        Fast path: MuJoCo's counts, all of them, as one ``bytes`` (one C call) against those of the
+        last check; when nothing was counted since, no count can have risen above ``self._warnings``
+        (the last check compared the same counts), and nothing else is done. Otherwise the counts
+        are compared one by one, as always.
         """
+        seen = self._warning_counts.tobytes()
+        if seen == self._warnings_seen:
+            return
+        self._warnings_seen = seen
         counts = self._warning_counts[self._warning_index]
         if (counts > self._warnings).any():
             w = WARNINGS[int(np.argmax(counts > self._warnings))]
