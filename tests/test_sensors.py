@@ -133,3 +133,21 @@ def test_inclinometer_filters_every_sample_once_in_order(flat_model):
         inc.feed(samples, np.repeat(R[None], n - 1, axis=0))
         for s in samples:
             consume(s)
+
+
+def test_normal_blocks_hand_out_the_generators_own_draws_in_order():
+    """NormalBlocks gives the numbers that calls on the generator itself would have drawn (numpy fills an
+    array draw after draw), across block boundaries, for every size the sensors ask for; scaled, the
+    products a caller computes; read-only."""
+    from hylos_sim.plant.sensors import NormalBlocks
+
+    sizes = [2, (4, 3), None, (1, 4, 3), 2, (10, 4, 3), (4, 4), None, 7] * 40
+    direct, blocks = np.random.default_rng(5), NormalBlocks(np.random.default_rng(5), block=50)
+    for size in sizes:
+        a, b = direct.standard_normal(size), blocks.standard_normal(size)
+        assert type(a) is type(b) and np.shape(a) == np.shape(b)
+        assert np.array_equal(a, b), size
+    assert not blocks.standard_normal(3).flags.writeable
+    one_call = np.random.default_rng(6).standard_normal((30, 4, 4))  # one block of size (n, k): n calls of size k
+    scaled = NormalBlocks(np.random.default_rng(6), block=64, scale=0.2)
+    assert all(np.array_equal(scaled.standard_normal((4, 4)), 0.2 * one_call[k]) for k in range(30))

@@ -145,7 +145,7 @@ class ProbeReader:
         first = int(m.sensor_historyadr[probes[0].id])
         self._cursor = first + 1
         self._times = first + 2 + slot
-        self._history = DataViews()
+        self._history = DataViews(lambda d: d.history)
         self._vel = self.columns["platform_vel"]
         self._gyro = self.columns["platform_gyro"]
         self._axes = np.r_[self.columns["platform_xaxis"], self.columns["platform_yaxis"], self.columns["platform_zaxis"]]
@@ -161,7 +161,7 @@ class ProbeReader:
             mujoco.mj_initSensorHistory(m, d, sid, None, np.zeros((self.n, dim)), last - m.sensor_interval[sid, 0])
 
     def read(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        h = self._history.get(d, lambda: d.history)
+        h = self._history.get(d)
         c = int(h[self._cursor])
         return h[self._times[c]], h[self._values[c]]
 

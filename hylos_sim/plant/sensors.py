@@ -29,6 +29,42 @@ from .views import DataViews
 
 
 
+class NormalBlocks:
+    """A generator's standard normal draws, made ``block`` at a time and handed out in order.
+
+    ``standard_normal(size)`` gives what ``rng.standard_normal(size)`` gives (times ``scale``,
+    when one is set: the block is scaled once, each product the one a caller would compute):
+    numpy's Generator fills an array one draw after another from its bit stream, so n numbers
+    taken from blocks are the n numbers that calls for them would have drawn, in the same order
+    (tests/test_sensors.py holds it). The sensors draw a few numbers each, every tick; on the
+    loop's cold caches a call into the generator costs several microseconds, a slice of a block
+    a fraction of that. What is handed out is a read-only view of the block. The generator is
+    drawn ahead of what was taken: nothing else may draw from it.
+    """
+
+    def __init__(self, rng: np.random.Generator, block: int = 4096, scale: float | None = None):
+        self.rng, self.block, self.scale = rng, block, scale
+        self._buf = np.empty(0)
+        self._at = 0
+
+    def standard_normal(self, size=None):
+        n = 1 if size is None else size if type(size) is int else math.prod(size)
+        a = self._at
+        b = a + n
+        if b > len(self._buf):
+            fresh = self.rng.standard_normal(max(self.block, n))
+            if self.scale is not None:
+                fresh = self.scale * fresh
+            self._buf = np.concatenate([self._buf[a:], fresh])  # what was drawn and not taken comes first
+            self._buf.flags.writeable = False
+            a, b = 0, n
+        self._at = b
+        if size is None:
+            return float(self._buf[a])
+        out = self._buf[a:b]
+        return out if type(size) is int else out.reshape(size)
+
+
 def tilt_from_specific_force(f: np.ndarray) -> tuple[float, float]:
     """(phi, psi) from the specific force in the platform frame at rest: f = R^T (0, 0, g).
 
@@ -36,6 +72,13 @@ def tilt_from_specific_force(f: np.ndarray) -> tuple[float, float]:
     """
     fx, fy, fz = f.tolist()
     return math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz))
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a run of consecutive entries (indexing with it makes a view), else itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
@@ -109,11 +152,17 @@ class Inclinometer:
         self._v_prev: np.ndarray | None = None
         self._pending: tuple | None = None
         self._g = np.array([0.0, 0.0, GRAVITY])
-        self._weights: dict[int, np.ndarray] = {}  # filter weights per number of samples
+        self._weights: dict[int, tuple[np.ndarray, float]] = {}  # filter weights and keep**k per number of samples
+        self._work: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # _samples' buffers by their inputs
+        self._inv_dt = 1.0 / sample_dt
         self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
         self._bias, self._noise = [math.radians(b) for b in cfg.bias_deg], math.radians(cfg.noise_deg)
         self._sampling = cfg.mode != "ideal" or imu is not None  # whether the samples are needed
-        self._views = DataViews()
+        # the imu site is at the platform's origin, aligned with it (checked in Indices): the free
+        # joint's linear velocity (world frame) is the site's, its angular velocity (body frame) the site's
+        self._views = DataViews(lambda d, idx: (d.qvel[idx.root_qvel: idx.root_qvel + 3],
+                                                d.qvel[idx.root_qvel + 3: idx.root_qvel + 6],
+                                                d.site_xmat[idx.imu_site].reshape(1, 3, 3)))
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
         """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
@@ -125,10 +174,11 @@ class Inclinometer:
     def _update(self, f: np.ndarray) -> None:
         """Run the filter over k samples at once: y_k = keep^k y_0 + sum_j (1 - keep) keep^(k-1-j) f_j."""
         k = len(f)
-        w = self._weights.get(k)
-        if w is None:
-            w = self._weights[k] = (1.0 - self.keep) * self.keep ** np.arange(k - 1, -1, -1)
-        self.filtered = self.keep**k * self.filtered + w @ f
+        weights = self._weights.get(k)
+        if weights is None:
+            weights = self._weights[k] = ((1.0 - self.keep) * self.keep ** np.arange(k - 1, -1, -1), self.keep**k)
+        w, decay = weights
+        self.filtered = decay * self.filtered + w @ f
 
     def _complementary(self, w: np.ndarray, f: np.ndarray) -> None:
         """Propagate the estimate over the k samples of gyro ``w`` and specific force ``f`` (measured)."""
@@ -152,25 +202,43 @@ class Inclinometer:
         self._w_prev = w_prev
         self.estimate = np.array([phi, psi])
 
-    def _samples(self, d: mujoco.MjData, idx: Indices) -> tuple[np.ndarray, np.ndarray]:
+    def _samples(self, d: mujoco.MjData, idx: Indices) -> tuple[np.ndarray, np.ndarray | None]:
         """True specific force (k, 3) and angular velocity (k, 3) in R of the samples since the last
-        read and of this one (at the first read: this one only, at rest: f = R^T g)."""
-        # the imu site is at the platform's origin, aligned with it (checked in Indices): the free
-        # joint's linear velocity (world frame) is the site's, its angular velocity (body frame) the site's
-        v_now, w_now, R_now = self._views.get(d, lambda: (d.qvel[idx.root_qvel: idx.root_qvel + 3],
-                                                          d.qvel[idx.root_qvel + 3: idx.root_qvel + 6],
-                                                          d.site_xmat[idx.imu_site].reshape(1, 3, 3)))
+        read and of this one (at the first read: this one only, at rest: f = R^T g); the angular
+        velocity None after the first read when there is no IMU to read it."""
+        v_now, w_now, R_now = self._views.get(d, idx)
         if self._v_prev is None:
             f, w = (R_now[0].T @ self._g)[None], w_now[None].copy()
         else:
             v, R, w = self._pending or (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
-            if w is None:
-                w = np.full((len(R), 3), np.nan)  # fed without gyro samples (the filtered mode ignores them)
-            v = np.concatenate([self._v_prev[None], v, v_now[None]])
-            R = np.concatenate([R, R_now])
-            dv = (v[1:] - v[:-1]) * (1.0 / self.sample_dt) + self._g
-            f = (dv[:, None, :] @ R)[:, 0]  # R^T (a - g): the specific force in the site frame
-            w = np.concatenate([w, w_now[None]])
+            # the velocities v_prev, v..., v_now (k + 2, 3), the orientations R..., R_now (k + 1, 3, 3)
+            # and dv = (v[1:] - v[:-1]) / dt + g (k + 1, 3), in buffers kept from the first read with
+            # inputs of this length and layout and refilled in place (nothing else keeps a view of
+            # them). The buffers are made by concatenating, as every read once did: numpy lays a
+            # concatenation out after its inputs' strides, and the product below is computed on that
+            # layout (on the probes' transposed axes, numpy's own loop rather than BLAS), so the
+            # readings are bit for bit those of concatenating at every read.
+            key = (len(v), v.strides, R.strides)
+            work = self._work.get(key)
+            if work is None:
+                vs = np.concatenate([self._v_prev[None], v, v_now[None]])
+                Rs = np.concatenate([R, R_now])
+                dv = (vs[1:] - vs[:-1]) * self._inv_dt + self._g
+                self._work[key] = (vs, Rs, dv)
+            else:
+                vs, Rs, dv = work
+                vs[0], vs[1:-1], vs[-1] = self._v_prev, v, v_now
+                Rs[:-1], Rs[-1] = R, R_now[0]
+                np.subtract(vs[1:], vs[:-1], out=dv)
+                dv *= self._inv_dt
+                dv += self._g
+            f = (dv[:, None, :] @ Rs)[:, 0]  # R^T (a - g): the specific force in the site frame
+            if self.imu is None:  # the gyro samples are the IMU's only
+                w = None
+            else:
+                if w is None:
+                    w = np.full((len(R), 3), np.nan)  # fed without gyro samples
+                w = np.concatenate([w, w_now[None]])
         self._pending = None
         self._v_prev = v_now.copy()
         return f, w
@@ -193,19 +261,19 @@ class Inclinometer:
             phi, psi = tilt_from_specific_force(self.filtered)
         if self._still:
             return phi, psi
-        n_phi, n_psi = (self._noise * self.rng.standard_normal(2)).tolist()
-        return phi + self._bias[0] + n_phi, psi + self._bias[1] + n_psi
+        z_phi, z_psi = self.rng.standard_normal(2).tolist()  # scaled as floats: the same products as numpy's
+        return phi + self._bias[0] + self._noise * z_phi, psi + self._bias[1] + self._noise * z_psi
 
 
 class Encoders:
     def __init__(self, cfg, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
-        self._views = DataViews()
+        self._views = DataViews(lambda d, idx: (d.sensordata, np.ascontiguousarray(idx.encoder.reshape(4, 4)[:, :3])))
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         """(4, 3) alpha, beta, gamma per leg."""
-        data, adr = self._views.get(d, lambda: (d.sensordata, idx.encoder.reshape(4, 4)[:, :3]))
+        data, adr = self._views.get(d, idx)
         q = data[adr]
         if self.cfg.noise > 0:
             q += self.cfg.noise * self.rng.standard_normal(q.shape)
@@ -220,14 +288,15 @@ class Localisation:
         self.rng = rng
         self.drift = np.zeros(2)
         self.last_time = 0.0
-        self._views = DataViews()
+        self._views = DataViews(lambda d, idx: (d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]))
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
-        R, pos = self._views.get(d, lambda: (d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]))
+        R, pos = self._views.get(d, idx)
         theta, _, _ = euler_from_matrix(R)
         x, y, _ = pos.tolist()
-        dt = max(d.time - self.last_time, 0.0)
-        self.last_time = d.time
+        t = d.time
+        dt = max(t - self.last_time, 0.0)
+        self.last_time = t
         c = self.cfg
         if c.drift_xy > 0:
             self.drift += c.drift_xy * np.sqrt(dt) * self.rng.standard_normal(2)
@@ -250,17 +319,28 @@ class ForceSensors:
         self.cfg = cfg
         self.rng = rng
         self.adr = np.array([m.sensor(f"{leg}_contact").adr[0] for leg in LEGS])[:, None] + np.arange(1, 4)
+        self._views = DataViews(lambda d, idx: (d.sensordata, d.xmat[idx.platform].reshape(3, 3)))
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
-        R = d.xmat[idx.platform].reshape(3, 3)
-        f = -d.sensordata[self.adr] @ R  # world -> platform frame: R^T f
+        data, R = self._views.get(d, idx)
+        f = -data[self.adr] @ R  # world -> platform frame: R^T f
         return f + self.cfg.noise * self.rng.standard_normal(f.shape)
 
 
 class SensorSuite:
-    """All sensors of a scenario, seeded from one generator."""
+    """All sensors of a scenario, seeded from one generator.
+
+    The sensors draw their noise from ``rng`` through one :class:`NormalBlocks` (the same numbers
+    in the same order as drawing from ``rng`` itself), the servo torques' from a stream of their own.
+    """
 
     def __init__(self, m: mujoco.MjModel, cfg: SensorsConfig, sample_dt: float, rng: np.random.Generator):
+        # the torques' noise has its own stream, spawned from the run's seed (spawning draws nothing
+        # from ``rng``: the other sensors' noise is what it was before the efforts had any)
+        self.effort_noise = cfg.efforts.noise
+        self.effort_rng = rng.spawn(1)[0] if cfg.efforts.noise > 0 else None
+        self._effort_draws = None if self.effort_rng is None else NormalBlocks(self.effort_rng, scale=cfg.efforts.noise)
+        rng = NormalBlocks(rng)
         use_imu = cfg.imu.enabled or cfg.inclinometer.mode == "complementary"
         self.imu = Imu(cfg.imu, sample_dt, rng) if use_imu else None
         self.imu_enabled = cfg.imu.enabled
@@ -268,10 +348,7 @@ class SensorSuite:
         self.encoders = Encoders(cfg.encoders, rng)
         self.localisation = Localisation(cfg.localisation, rng)
         self.force = ForceSensors(m, cfg.force, rng) if cfg.force.enabled else None
-        # the torques' noise has its own stream, spawned from the run's seed (spawning draws nothing
-        # from ``rng``: the other sensors' noise is what it was before the efforts had any)
-        self.effort_noise = cfg.efforts.noise
-        self.effort_rng = rng.spawn(1)[0] if cfg.efforts.noise > 0 else None
+        self._views = DataViews(lambda d, idx: (d.actuator_force, _as_slice(idx.ctrl)))
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
         """IMU samples taken since the last read (see :meth:`Inclinometer.feed`)."""
@@ -285,8 +362,8 @@ class SensorSuite:
         gyro = accel = None
         if self.imu_enabled:
             gyro, accel = self.imu.gyro.copy(), self.imu.accel.copy()
-        efforts = d.actuator_force[idx.ctrl].reshape(4, 4)  # the servos' torques (motor current)
-        if self.effort_rng is not None:
-            efforts = efforts + self.effort_noise * self.effort_rng.standard_normal((4, 4))
+        torques, servos = self._views.get(d, idx)
+        efforts = torques[servos].reshape(4, 4)  # the servos' torques (motor current); a view of MjData's when a slice
+        efforts = efforts.copy() if self._effort_draws is None else efforts + self._effort_draws.standard_normal((4, 4))
         return Measurement(float(d.time), phi, psi, q[:, 0], q[:, 1], q[:, 2], x, y, theta, forces, gyro, accel,
                            efforts=efforts)

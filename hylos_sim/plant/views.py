@@ -11,12 +11,17 @@ import mujoco
 
 
 class DataViews:
-    """The views ``make()`` returns, made again only when asked for another MjData."""
+    """The views ``make(d, *args)`` returns, made again only when asked for another MjData.
 
-    def __init__(self):
+    ``make`` is given once, here, so that a read in the loop (``views.get(d, idx)``) builds no
+    closure of its own.
+    """
+
+    def __init__(self, make):
+        self._make = make
         self._d, self._views = None, None
 
-    def get(self, d: mujoco.MjData, make):
+    def get(self, d: mujoco.MjData, *args):
         if self._d is not d:
-            self._d, self._views = d, make()
+            self._d, self._views = d, self._make(d, *args)
         return self._views
