@@ -54,3 +54,23 @@ def test_sensors_at_their_samples_only_change_nothing():
     for ma, mb in zip(lean.read, full.read):
         for name in ("alpha", "beta", "gamma", "forces", "phi", "psi"):
             assert np.array_equal(getattr(ma, name), getattr(mb, name)), name
+
+
+def test_read_tick_gathers_the_samples_and_their_orientation_at_once():
+    """read_tick's times and values are read's; its R is orientation(values), its memory sample after
+    sample for each entry (the layout the inclinometer's buffers are made from)."""
+    from hylos_sim import Simulation
+    from hylos_sim.scenario import SCENARIO_DIR
+
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 1.0})
+    for _ in range(3):
+        sim.step_control()
+    probes = sim._probes
+    times, values, R = probes.read_tick(sim.data)
+    t2, v2 = probes.read(sim.data)
+    assert np.array_equal(times, t2) and np.array_equal(values, v2)
+    assert times[0] == pytest.approx(0.2) and np.all(np.diff(times) > 0)  # the last tick's, [0.2, 0.3)
+    assert np.array_equal(R, probes.orientation(values))
+    assert R.strides[0] == R.itemsize and R.strides[2] < R.strides[1]
+    i, j = probes.columns["platform_xaxis"], probes.columns["platform_zaxis"]
+    assert np.array_equal(R[:, :, 0], values[:, i]) and np.array_equal(R[:, :, 2], values[:, j])

@@ -103,3 +103,36 @@ def test_a_contact_without_force_is_not_a_contact():
     assert list(log.in_contact()[:, 0]) == [False, True]
     assert np.isnan(log.slip()[0, 0]) and np.isfinite(log.slip()[1, 0])
     np.testing.assert_allclose(log.normal_force()[:, 0], [0.0, 20.0])
+
+
+@pytest.mark.parametrize("plant", [{}, {"plant.suspension_stiffness": 0.0}])
+def test_truth_layout_copies_each_probe_column_to_its_field(plant):
+    """The batch layout (merged qpos / qvel gathers, slices, the legs' block as views) puts each probe's
+    components where a gather by its columns would, with and without the suspension slides."""
+    from hylos_sim.control.kinematics import JOINTS
+    from hylos_sim.plant.sampling import ProbeReader
+    from hylos_sim.sim.truth import TruthLog
+
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", plant)
+    m, idx = sim.model, sim.idx
+    reader = ProbeReader(m)
+    c = reader.columns
+    log = TruthLog(m, idx, 40, reader)
+    raw = np.random.default_rng(0).standard_normal((30, max(s.stop for s in c.values())))
+    log._layout.fill(log._arrays, raw, 5, 35)
+    rows = slice(5, 35)
+    r, v = idx.root_qpos, idx.root_qvel
+    assert np.array_equal(log.qpos[rows, r:r + 3], raw[:, c["platform_pos"]])
+    assert np.array_equal(log.qpos[rows, r + 3:r + 7], raw[:, c["platform_quat"]])
+    assert np.array_equal(log.qvel[rows, v:v + 6], raw[:, np.r_[c["platform_vel"], c["platform_gyro"]]])
+    names = [f"{leg}_{j}" for leg in LEGS for j in JOINTS]
+    for part, field, where in (("pos", "qpos", idx.qpos), ("vel", "qvel", idx.qvel), ("force", "act_force", slice(None))):
+        assert np.array_equal(log._arrays[field][rows][:, where], raw[:, [c[f"{n}_{part}"].start for n in names]])
+    for k, leg in enumerate(LEGS):
+        for field in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact"):
+            assert np.array_equal(log._arrays[field][rows, k], raw[:, c[f"{leg}_{field}"]])
+    if len(idx.susp_qpos):
+        assert np.array_equal(log.qpos[rows][:, idx.susp_qpos], raw[:, [c[f"{leg}_susp_pos"].start for leg in LEGS]])
+        assert np.array_equal(log.qvel[rows][:, idx.susp_qvel], raw[:, [c[f"{leg}_susp_vel"].start for leg in LEGS]])
+    assert np.array_equal(log.xmat[rows], reader.orientation(raw))
+    assert np.array_equal(log.com[rows], raw[:, c["com"]])

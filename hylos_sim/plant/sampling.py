@@ -141,14 +141,21 @@ class ProbeReader:
             self.columns[name] = slice(k, k + dim)
             k += dim
             index.append(adr + 2 + n + slot[:, :, None] * dim + np.arange(dim))
-        self._values = np.concatenate(index, axis=-1)  # (cursor, sample, K)
+        values = np.concatenate(index, axis=-1)  # (cursor, sample, K)
         first = int(m.sensor_historyadr[probes[0].id])
         self._cursor = first + 1
-        self._times = first + 2 + slot
+        times = first + 2 + slot  # (cursor, sample): the first probe's sample times (all probes share them)
+        rows = np.concatenate([times[..., None], values], axis=-1)  # (cursor, sample, 1 + K): time, values
         self._history = DataViews(lambda d: d.history)
         self._vel = self.columns["platform_vel"]
         self._gyro = self.columns["platform_gyro"]
         self._axes = np.r_[self.columns["platform_xaxis"], self.columns["platform_yaxis"], self.columns["platform_zaxis"]]
+        # read_tick's one gather: the rows, then the platform's orientations laid out (i, j, sample):
+        # R[i, j] (axis j's component i: the axes are R's columns), the sample fastest
+        R = values[..., self._axes].reshape(n, n, 3, 3).transpose(0, 3, 2, 1)  # (cursor, i, j, sample)
+        self._gather = np.concatenate([rows.reshape(n, -1), R.reshape(n, -1)], axis=1)  # (cursor, n (1 + K) + 9 n)
+        self._rows_shape = rows.shape[1:]
+        self._split = rows[0].size
 
     def start(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Make the first sample the state at ``d.time`` (call after setting the initial state).
@@ -161,9 +168,17 @@ class ProbeReader:
             mujoco.mj_initSensorHistory(m, d, sid, None, np.zeros((self.n, dim)), last - m.sensor_interval[sid, 0])
 
     def read(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The samples' times (n,) and values (n, K), oldest first: views of one new array."""
+        return self.read_tick(d)[:2]
+
+    def read_tick(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`read` and the platform's orientation R (n, 3, 3) of each sample (:meth:`orientation`),
+        all views of one new array gathered at once. R's memory runs sample after sample for each
+        entry (a (3, 3, n) array transposed), as that of ``orientation`` on a block of samples does."""
         h = self._history.get(d)
-        c = int(h[self._cursor])
-        return h[self._times[c]], h[self._values[c]]
+        block = h[self._gather[int(h.item(self._cursor))]]
+        rows = block[: self._split].reshape(self._rows_shape)
+        return rows[:, 0], rows[:, 1:], block[self._split:].reshape(3, 3, self.n).transpose(2, 0, 1)
 
     def orientation(self, values: np.ndarray) -> np.ndarray:
         """The platform's orientation R (k, 3, 3) in samples ``values`` (k, K): its axes are R's columns."""
@@ -173,7 +188,9 @@ class ProbeReader:
         """The platform's velocity (k, 3), world frame, and orientation (k, 3, 3) in samples ``values`` (k, K)."""
         return values[:, self._vel], self.orientation(values)
 
-    def imu_motion(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def imu_motion(self, values: np.ndarray, orientation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`platform_motion` and the platform's angular velocity (k, 3) in its own frame R
-        (the ``imu`` site's gyro) in samples ``values`` (k, K)."""
-        return values[:, self._vel], self.orientation(values), values[:, self._gyro]
+        (the ``imu`` site's gyro) in samples ``values`` (k, K); ``orientation``: their R (k, 3, 3)
+        when already at hand (:meth:`read_tick`)."""
+        R = self.orientation(values) if orientation is None else orientation
+        return values[:, self._vel], R, values[:, self._gyro]

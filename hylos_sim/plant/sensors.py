@@ -25,7 +25,7 @@ from ..control.kinematics import GRAVITY, LEGS, euler_from_matrix
 from ..control.ports import Measurement
 from .model import Indices
 from .config import SensorsConfig
-from .views import DataViews
+from .views import DataViews, as_slice
 
 
 
@@ -72,13 +72,6 @@ def tilt_from_specific_force(f: np.ndarray) -> tuple[float, float]:
     """
     fx, fy, fz = f.tolist()
     return math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz))
-
-
-def _as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """``index`` as a slice when it is a run of consecutive entries (indexing with it makes a view), else itself."""
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
-        return slice(int(index[0]), int(index[0]) + len(index))
-    return index
 
 
 def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
@@ -270,15 +263,17 @@ class Encoders:
         self.cfg = cfg
         self.rng = rng
         self._views = DataViews(lambda d, idx: (d.sensordata, np.ascontiguousarray(idx.encoder.reshape(4, 4)[:, :3])))
+        self._noise, self._step = cfg.noise, cfg.resolution  # read once: the loop's caches are cold
+        self._per_step = 1.0 / cfg.resolution if cfg.resolution > 0 else 0.0
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         """(4, 3) alpha, beta, gamma per leg."""
         data, adr = self._views.get(d, idx)
         q = data[adr]
-        if self.cfg.noise > 0:
-            q += self.cfg.noise * self.rng.standard_normal(q.shape)
-        if self.cfg.resolution > 0:
-            q = np.rint(q * (1.0 / self.cfg.resolution)) * self.cfg.resolution
+        if self._noise > 0:
+            q += self._noise * self.rng.standard_normal(q.shape)
+        if self._step > 0:
+            q = np.rint(q * self._per_step) * self._step
         return q
 
 
@@ -289,6 +284,7 @@ class Localisation:
         self.drift = np.zeros(2)
         self.last_time = 0.0
         self._views = DataViews(lambda d, idx: (d.xmat[idx.platform].reshape(3, 3), d.xpos[idx.platform]))
+        self._exact = cfg.drift_xy == 0 and cfg.noise_xy == 0 and cfg.noise_yaw_deg == 0  # the truth, nothing drawn
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
         R, pos = self._views.get(d, idx)
@@ -297,6 +293,8 @@ class Localisation:
         t = d.time
         dt = max(t - self.last_time, 0.0)
         self.last_time = t
+        if self._exact:
+            return x, y, theta
         c = self.cfg
         if c.drift_xy > 0:
             self.drift += c.drift_xy * np.sqrt(dt) * self.rng.standard_normal(2)
@@ -320,11 +318,12 @@ class ForceSensors:
         self.rng = rng
         self.adr = np.array([m.sensor(f"{leg}_contact").adr[0] for leg in LEGS])[:, None] + np.arange(1, 4)
         self._views = DataViews(lambda d, idx: (d.sensordata, d.xmat[idx.platform].reshape(3, 3)))
+        self._noise = cfg.noise
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
         data, R = self._views.get(d, idx)
         f = -data[self.adr] @ R  # world -> platform frame: R^T f
-        return f + self.cfg.noise * self.rng.standard_normal(f.shape)
+        return f + self._noise * self.rng.standard_normal((len(LEGS), 3))
 
 
 class SensorSuite:
@@ -348,7 +347,7 @@ class SensorSuite:
         self.encoders = Encoders(cfg.encoders, rng)
         self.localisation = Localisation(cfg.localisation, rng)
         self.force = ForceSensors(m, cfg.force, rng) if cfg.force.enabled else None
-        self._views = DataViews(lambda d, idx: (d.actuator_force, _as_slice(idx.ctrl)))
+        self._views = DataViews(lambda d, idx: (d.actuator_force, as_slice(idx.ctrl)))
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
         """IMU samples taken since the last read (see :meth:`Inclinometer.feed`)."""

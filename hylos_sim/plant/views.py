@@ -8,6 +8,7 @@ buffers stay where they are for the MjData's life, so a view made once stays val
 from __future__ import annotations
 
 import mujoco
+import numpy as np
 
 
 class DataViews:
@@ -25,3 +26,20 @@ class DataViews:
         if self._d is not d:
             self._d, self._views = d, self._make(d, *args)
         return self._views
+
+
+def as_slice(index):
+    """``index`` (1-D integers) as a slice when its entries step evenly upwards, else ``index`` itself.
+
+    Indexing with a slice makes a view (and a copy into a slice is a strided copy); with an array
+    numpy gathers or scatters element by element. A slice is returned as it is.
+    """
+    if isinstance(index, slice):
+        return index
+    index = np.asarray(index)
+    if index.ndim == 1 and len(index) and index.dtype.kind in "iu":
+        start = int(index[0])
+        step = int(index[1]) - start if len(index) > 1 else 1
+        if step >= 1 and np.array_equal(index, start + step * np.arange(len(index))):
+            return slice(start, start + step * (len(index) - 1) + 1, step)
+    return index

@@ -205,6 +205,7 @@ class Simulation:
         self._ctrl = self.data.ctrl
         self._dt = float(self.model.opt.timestep)
         self._tick_span = sum(self._steps) * self._dt  # s: a tick's physics steps (the warnings' stop time)
+        self._grid_tolerance = 0.25 * self._dt  # s: how far the first probe sample may be from the tick's start
         self.log = RunLog(sc, self.model, self.terrain, self.path, self.params, self.idx, self.truth, self.ticks,
                           float(self.data.time))
         self._platform_R = self.data.xmat[self.idx.platform]
@@ -264,11 +265,13 @@ class Simulation:
         # before reading the probes: MuJoCo resets the state (and its clock) on a divergence
         self._check_warnings(start + self._tick_span)
         self.log.time = float(d.time)
-        times, samples = self._probes.read(d)
-        if abs(times[0] - start) > 0.25 * self._dt:
-            raise SimulationError(f"probe samples off the sample grid: first at {times[0]:.6f} s, tick at {start:.6f} s", start)
+        times, samples, orientation = self._probes.read_tick(d)
+        first = times.item(0)  # a float: the check in Python's arithmetic, not numpy's scalars'
+        if abs(first - start) > self._grid_tolerance:
+            raise SimulationError(f"probe samples off the sample grid: first at {first:.6f} s, tick at {start:.6f} s", start)
         self.truth.append(times, samples)
-        self.sensors.feed(*self._probes.imu_motion(samples[1:]))  # the first is the state read at the tick
+        # the first sample is the state read at the tick
+        self.sensors.feed(*self._probes.imu_motion(samples[1:], orientation[1:]))
         self.tick += 1
         self._check_tipover()
         return True
@@ -308,7 +311,7 @@ class Simulation:
             raise SimulationError(f"MuJoCo warning {w.name} (instability)", t_end)
 
     def _check_tipover(self) -> None:
-        cos_tilt = self._platform_R[8]  # R[2, 2]: the platform z axis against the vertical
+        cos_tilt = self._platform_R.item(8)  # R[2, 2]: the platform z axis against the vertical
         if cos_tilt < self._cos_tipover:
             tilt = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
             raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)

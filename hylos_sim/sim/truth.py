@@ -15,6 +15,7 @@ from .columns import ColumnLog, column
 from ..control.kinematics import LEGS, cross
 from ..plant.model import Indices, joint_names
 from ..plant.sampling import ProbeReader
+from ..plant.views import as_slice
 
 N_LEGS = 4
 CONTACT_FOUND_EPS = 0.5  # the sensor's 'found' count: at least one contact
@@ -40,7 +41,7 @@ class TruthLog(ColumnLog):
         :class:`.ProbeReader` whose samples will be appended (one of ``m``'s by default)."""
         super().__init__({**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)}, capacity)
         self.act_dof = m.jnt_dofadr[m.actuator_trnid[idx.ctrl, 0]]
-        self._layout = _Layout(reader or ProbeReader(m), idx)
+        self._layout = _Layout(reader or ProbeReader(m), idx, {"qpos": m.nq, "qvel": m.nv})
 
     def append(self, times: np.ndarray, samples: np.ndarray) -> None:
         """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them
@@ -111,9 +112,17 @@ class TruthLog(ColumnLog):
 
 
 class _Layout:
-    """Where each field's components sit in the probes' columns."""
+    """Where each field's components sit in the probes' columns.
 
-    def __init__(self, reader: ProbeReader, idx: Indices):
+    A field whose parts fill all of its components (qpos, qvel) is copied in one gather, its
+    components' columns in order; other columns that step evenly are held as slices
+    (:func:`.as_slice`), copied without a gather; the legs' probes, a block of columns laid out
+    alike for each leg, are read as views of that block (``legs``). Where the columns do not fall
+    so, they are gathered with their indices: the same values either way.
+    """
+
+    def __init__(self, reader: ProbeReader, idx: Indices, widths: dict[str, int] | None = None):
+        """``widths``: the number of components of the fields that parts may fill whole (qpos, qvel)."""
         c = reader.columns
 
         def leg(part):  # block columns of one probe per leg, leg after leg
@@ -132,12 +141,58 @@ class _Layout:
         if len(idx.susp_qpos):  # the legs' suspension slides
             self.parts += [("qpos", idx.susp_qpos, np.array([c[f"{lg}_susp_pos"].start for lg in LEGS])),
                            ("qvel", idx.susp_qvel, np.array([c[f"{lg}_susp_vel"].start for lg in LEGS]))]
+        self.parts = _merged(self.parts, widths or {}, max(sl.stop for sl in c.values()))
         self.per_leg = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
+        self.legs = _leg_block({name: c[f"{LEGS[0]}_{name}"] for name in self.per_leg}, self.per_leg)
+        self.axes = as_slice(np.r_[c["platform_xaxis"], c["platform_yaxis"], c["platform_zaxis"]])
 
     def fill(self, arrays: dict[str, np.ndarray], raw: np.ndarray, a: int, b: int) -> None:
         """Rows a:b of the fields from the probe samples ``raw`` (b - a, K)."""
         for name, dst, src in self.parts:
             arrays[name][a:b, dst] = raw[:, src]
-        arrays["xmat"][a:b] = self.reader.orientation(raw)
-        for name, cols in self.per_leg.items():
-            arrays[name][a:b] = raw[:, cols].reshape(b - a, N_LEGS, -1)
+        arrays["xmat"][a:b] = raw[:, self.axes].reshape(b - a, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
+        if self.legs is not None:
+            start, stride, fields = self.legs
+            legs = raw[:, start: start + N_LEGS * stride].reshape(b - a, N_LEGS, stride)
+            for name, cols in fields.items():
+                arrays[name][a:b] = legs[:, :, cols]
+        else:
+            for name, cols in self.per_leg.items():
+                arrays[name][a:b] = raw[:, cols].reshape(b - a, N_LEGS, -1)
+
+
+def _merged(parts: list[tuple[str, object, object]], widths: dict[str, int], ncols: int) -> list[tuple[str, object, object]]:
+    """``parts`` (field, components, columns) with the parts of each field of ``widths`` (its number
+    of components) merged into one ``(field, slice(None), the column of each component)`` when
+    together they fill each component once; every index a slice where it steps evenly."""
+    out = []
+    for name in dict.fromkeys(p[0] for p in parts):
+        mine = [p for p in parts if p[0] == name]
+        if name in widths:
+            n = widths[name]
+            cols, hits = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
+            for _, dst, src in mine:
+                comp = np.arange(n)[dst]
+                cols[comp] = np.arange(ncols)[src]
+                hits[comp] += 1
+            if np.all(hits == 1):
+                mine = [(name, slice(None), cols)]
+        out += [(n_, as_slice(dst), as_slice(src)) for n_, dst, src in mine]
+    return out
+
+
+def _leg_block(first: dict[str, slice], per_leg: dict[str, np.ndarray]) -> tuple[int, int, dict[str, slice]] | None:
+    """The legs' fields as one block of columns, ``(start, stride, field -> slice within a leg)``:
+    leg l's columns of a field are ``start + l * stride`` plus its slice. ``first``: each field's
+    columns for the first leg; ``per_leg``: each field's columns for all legs, leg after leg.
+    None when the columns do not fall so."""
+    start = min(s.start for s in first.values())
+    end = max(s.stop for s in first.values())
+    stride = end - start
+    fields = {name: slice(s.start - start, s.stop - start) for name, s in first.items()}
+    for name, cols in per_leg.items():
+        f = fields[name]
+        want = start + stride * np.arange(N_LEGS)[:, None] + np.arange(f.start, f.stop)
+        if cols.shape != (want.size,) or not np.array_equal(cols, want.ravel()):
+            return None
+    return start, stride, fields
