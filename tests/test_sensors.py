@@ -151,3 +151,32 @@ def test_normal_blocks_hand_out_the_generators_own_draws_in_order():
     one_call = np.random.default_rng(6).standard_normal((30, 4, 4))  # one block of size (n, k): n calls of size k
     scaled = NormalBlocks(np.random.default_rng(6), block=64, scale=0.2)
     assert all(np.array_equal(scaled.standard_normal((4, 4)), 0.2 * one_call[k]) for k in range(30))
+
+
+def test_grid_view_reads_the_gathered_entries_in_place():
+    """grid_view(flat, index) holds flat[index] for an evenly stepping 2-D index and follows later
+    writes (the sensors' views of d.sensordata); None for an index that does not step evenly."""
+    from hylos_sim.plant.views import grid_view
+
+    flat = np.arange(60.0)
+    for index in (np.array([[17, 18, 19], [24, 25, 26], [31, 32, 33]]), np.arange(16).reshape(4, 4)[:, :3], np.array([[5]])):
+        view = grid_view(flat, index)
+        assert np.array_equal(view, flat[index]) and not view.flags.writeable
+        flat[index] += 1.0
+        assert np.array_equal(view, flat[index])
+    assert grid_view(flat, np.array([[1, 3], [2, 9]])) is None and grid_view(flat, np.array([[3, 2]])) is None
+
+
+def test_sensors_read_new_arrays_not_mujocos(scenario_file):
+    """Encoders (noise-free, unquantised) and wheel forces read views of d.sensordata: what they return
+    is a copy, unchanged when MuJoCo writes on."""
+    sim = Simulation.from_file(scenario_file, {"sensors.encoders.resolution": 0.0, "sensors.force.enabled": True,
+                                               "sensors.force.noise": 0.0})
+    q = sim.sensors.encoders.read(sim.data, sim.idx)
+    f = sim.sensors.force.read(sim.data, sim.idx)
+    before = q.copy(), f.copy()
+    assert np.array_equal(q, sim.data.sensordata[sim.idx.encoder].reshape(4, 4)[:, :3])
+    for _ in range(3):
+        sim.step_control()
+    assert np.array_equal(q, before[0]) and np.array_equal(f, before[1])
+    assert not np.array_equal(sim.sensors.encoders.read(sim.data, sim.idx), q)

@@ -25,7 +25,7 @@ from ..control.kinematics import GRAVITY, LEGS, euler_from_matrix
 from ..control.ports import Measurement
 from .model import Indices
 from .config import SensorsConfig
-from .views import DataViews, as_slice
+from .views import DataViews, as_slice, grid_view
 
 
 
@@ -72,6 +72,18 @@ def tilt_from_specific_force(f: np.ndarray) -> tuple[float, float]:
     """
     fx, fy, fz = f.tolist()
     return math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz))
+
+
+def _sensor_block(d: mujoco.MjData, adr: np.ndarray):
+    """A function giving ``d.sensordata[adr]`` for a 2-D ``adr``: a view made once where the
+    addresses step evenly (:func:`.grid_view`; the encoders' and the wheel force sensors' do), a
+    gather otherwise."""
+    data = d.sensordata
+    view = grid_view(data, adr)
+    if view is not None:
+        return lambda: view
+    adr = np.ascontiguousarray(adr)
+    return lambda: data[adr]
 
 
 def true_attitude(d: mujoco.MjData, idx: Indices) -> tuple[float, float, float]:
@@ -151,6 +163,7 @@ class Inclinometer:
         self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
         self._bias, self._noise = [math.radians(b) for b in cfg.bias_deg], math.radians(cfg.noise_deg)
         self._sampling = cfg.mode != "ideal" or imu is not None  # whether the samples are needed
+        self._mode = cfg.mode  # read once: the loop's caches are cold
         # the imu site is at the platform's origin, aligned with it (checked in Indices): the free
         # joint's linear velocity (world frame) is the site's, its angular velocity (body frame) the site's
         self._views = DataViews(lambda d, idx: (d.qvel[idx.root_qvel: idx.root_qvel + 3],
@@ -241,9 +254,9 @@ class Inclinometer:
             f, w = self._samples(d, idx)
             if self.imu is not None:
                 wm, fm = self.imu.sample(w, f)
-        if self.cfg.mode == "ideal":
+        if self._mode == "ideal":
             _, psi, phi = true_attitude(d, idx)
-        elif self.cfg.mode == "complementary":
+        elif self._mode == "complementary":
             self._complementary(wm, fm)
             phi, psi = self.estimate.tolist()
         else:
@@ -262,18 +275,19 @@ class Encoders:
     def __init__(self, cfg, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
-        self._views = DataViews(lambda d, idx: (d.sensordata, np.ascontiguousarray(idx.encoder.reshape(4, 4)[:, :3])))
+        self._views = DataViews(lambda d, idx: _sensor_block(d, idx.encoder.reshape(4, 4)[:, :3]))
         self._noise, self._step = cfg.noise, cfg.resolution  # read once: the loop's caches are cold
         self._per_step = 1.0 / cfg.resolution if cfg.resolution > 0 else 0.0
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
-        """(4, 3) alpha, beta, gamma per leg."""
-        data, adr = self._views.get(d, idx)
-        q = data[adr]
+        """(4, 3) alpha, beta, gamma per leg (a new array)."""
+        q = self._views.get(d, idx)()  # the readings, in MjData (a view) or gathered
         if self._noise > 0:
-            q += self._noise * self.rng.standard_normal(q.shape)
+            q = q + self._noise * self.rng.standard_normal(q.shape)
         if self._step > 0:
             q = np.rint(q * self._per_step) * self._step
+        elif self._noise == 0:
+            q = np.array(q)  # the readings as they are: a copy, not MjData's memory
         return q
 
 
@@ -317,12 +331,12 @@ class ForceSensors:
         self.cfg = cfg
         self.rng = rng
         self.adr = np.array([m.sensor(f"{leg}_contact").adr[0] for leg in LEGS])[:, None] + np.arange(1, 4)
-        self._views = DataViews(lambda d, idx: (d.sensordata, d.xmat[idx.platform].reshape(3, 3)))
+        self._views = DataViews(lambda d, idx: (_sensor_block(d, self.adr), d.xmat[idx.platform].reshape(3, 3)))
         self._noise = cfg.noise
 
     def read(self, d: mujoco.MjData, idx: Indices) -> np.ndarray:
-        data, R = self._views.get(d, idx)
-        f = -data[self.adr] @ R  # world -> platform frame: R^T f
+        forces, R = self._views.get(d, idx)
+        f = -forces() @ R  # world -> platform frame: R^T f
         return f + self._noise * self.rng.standard_normal((len(LEGS), 3))
 
 

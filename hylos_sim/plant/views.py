@@ -43,3 +43,25 @@ def as_slice(index):
         if step >= 1 and np.array_equal(index, start + step * np.arange(len(index))):
             return slice(start, start + step * (len(index) - 1) + 1, step)
     return index
+
+
+def grid_view(flat: np.ndarray, index: np.ndarray) -> np.ndarray | None:
+    """A read-only view of ``flat[index]`` for a 2-D ``index`` whose entries step evenly along both
+    axes (``index[i, j] = index[0, 0] + i * row_step + j * col_step``, steps >= 1), else None.
+
+    ``flat[index]`` gathers a new array each time; the view reads the same entries where they
+    are, so a view of an MjData array made once follows it as MuJoCo writes.
+    """
+    index = np.asarray(index)
+    if index.ndim != 2 or index.size == 0 or flat.ndim != 1:
+        return None
+    rows, cols = index.shape
+    start = int(index[0, 0])
+    row_step = int(index[1, 0]) - start if rows > 1 else 1
+    col_step = int(index[0, 1]) - start if cols > 1 else 1
+    if row_step < 1 or col_step < 1:
+        return None
+    if not np.array_equal(index, start + row_step * np.arange(rows)[:, None] + col_step * np.arange(cols)):
+        return None
+    s = flat.strides[0]
+    return np.lib.stride_tricks.as_strided(flat[start:], (rows, cols), (row_step * s, col_step * s), writeable=False)
