@@ -87,6 +87,35 @@ def ceiling(pool, n_cores: int, robot_only: bool, sim_seconds: float) -> float:
     return sim_seconds / (time.perf_counter() - t0)
 
 
+def sweep_wall(f: Path, out: Path, workers: int, extra: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "hylos_sim", "sweep", str(f), "--out", str(out), "--quiet", "--workers",
+                    str(workers), *extra], check=True, stdout=subprocess.DEVNULL, env={**os.environ})
+    return time.perf_counter() - t0
+
+
+def scaling(f: Path, tmp: Path, sim_seconds: float, n_cores: int, repeats: int, extra: list[str]) -> None:
+    """The sweep's wall time on 1 worker and on every core, fitted by wall(n) = a + b / n (a: the
+    part that does not spread over workers: start-up, point checks, results; b: the runs), and what
+    that model gives on more cores for as many runs a core (an extrapolation, not a measurement)."""
+    extra = [x for i, x in enumerate(extra) if x != "--workers" and (i == 0 or extra[i - 1] != "--workers")]
+    walls = {1: [], n_cores: []}
+    for k in range(repeats):
+        for n in walls:
+            walls[n].append(sweep_wall(f, tmp / f"s{n}_{k}", n, extra))
+    w1, wn = (float(np.median(walls[n])) for n in (1, n_cores))
+    b = (w1 - wn) / (1.0 - 1.0 / n_cores)
+    a = w1 - b
+    print(f"\nscaling: the same sweep on 1 worker {w1:.2f} s, on {n_cores} workers {wn:.2f} s (medians of {repeats}):"
+          f" speed-up {w1 / wn:.2f}x on {n_cores} cores")
+    print(f"  fitted wall(n) = {a:.2f} s + {b:.2f} s / n: {a:.2f} s does not spread over workers")
+    print(f"  model for this sweep ({sim_seconds:g} simulated seconds) on more cores, where the runs spread (at most one")
+    print("  batch a core): an extrapolation, not a measurement; 'share' is sweep throughput over n cores' runs alone")
+    for n in (1, n_cores, 4, 8):
+        wall = a + b / n
+        print(f"    {n:2d} cores: {wall:5.2f} s, {sim_seconds / wall:6.1f} sim-s/s, share {b / (n * a + b):.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=8)
@@ -94,6 +123,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--batch", type=int, help="passed to hylos-sim sweep --batch")
     ap.add_argument("--workers", type=int, help="passed to hylos-sim sweep --workers")
+    ap.add_argument("--scaling", action="store_true", help="also the sweep on 1 worker against every core, and a model "
+                    "of more cores")
     args = ap.parse_args()
     n_cores = cores()
     points = [{"run.duration": args.seconds, "terrain.seed": k} for k in range(args.runs)]
@@ -119,6 +150,8 @@ def main() -> None:
             rows.append((rate, c_model, c_robot))
             print(f"  repeat {k}: sweep end to end {rate:5.1f} sim-s/s; ceiling {c_model:5.1f} (project's model), "
                   f"{c_robot:5.1f} (robot alone); ratios {rate / c_model:.3f}, {rate / c_robot:.3f}", flush=True)
+        if args.scaling and n_cores > 1:
+            scaling(f, Path(tmp), sim_seconds, n_cores, args.repeats, extra)
     pool.close()
     r = np.array(rows)
     print(f"median over {args.repeats} repeats: sweep end to end {np.median(r[:, 0]):.1f} sim-s/s against a ceiling of "

@@ -382,6 +382,7 @@ class SweepRun:
         if rrd_dir:
             Path(rrd_dir).mkdir(exist_ok=True)
         rows = dict(finished)
+        preload_writer()
         how = batches.plan(len(todo), batch=batch)
         self._repair_log()
         futures = {executor.submit(batches.run_batch, str(self.sweep.scenario), group, rrd_dir, nthread or how.nthread): group
@@ -447,6 +448,27 @@ def results_table(rows: list[dict]):
     cols["wall_s"] = [float(r["wall_s"]) for r in rows]
     cols["overrides"] = [json.dumps(r["overrides"], sort_keys=True, default=_jsonable) for r in rows]
     return pa.table(cols)
+
+
+def preload_writer() -> "threading.Thread":  # noqa: F821
+    """Import what :func:`write_results` needs (PyArrow, and pandas, which PyArrow's first
+    conversion imports: 0.4-0.5 s) on a background thread while the runs go on, so that the
+    results are written as soon as the last run ends. The thread is a daemon: a sweep that stops
+    early does not wait for it."""
+    import threading
+
+    def load() -> None:
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet  # noqa: F401
+
+            pa.array([0.0])  # the conversion's own imports
+        except Exception:  # write_results will say what is missing
+            pass
+
+    t = threading.Thread(target=load, name="hylos-sim results writer", daemon=True)
+    t.start()
+    return t
 
 
 def write_results(rows: list[dict], out_dir: Path, csv: bool = False) -> list[Path]:
