@@ -87,17 +87,21 @@ def ceiling(pool, n_cores: int, robot_only: bool, sim_seconds: float) -> float:
     return sim_seconds / (time.perf_counter() - t0)
 
 
-def sweep_wall(f: Path, out: Path, workers: int, extra: list[str]) -> float:
+def sweep_wall(f: Path, out: Path, n_cores: int, extra: list[str]) -> float:
+    """Wall seconds of ``hylos-sim sweep`` on the first ``n_cores`` CPUs only (its worker processes
+    and batch threads inherit the affinity, and the sweep plans for the cores it may use)."""
+    cpus = sorted(os.sched_getaffinity(0))[:n_cores]
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "hylos_sim", "sweep", str(f), "--out", str(out), "--quiet", "--workers",
-                    str(workers), *extra], check=True, stdout=subprocess.DEVNULL, env={**os.environ})
+    subprocess.run([sys.executable, "-m", "hylos_sim", "sweep", str(f), "--out", str(out), "--quiet", *extra], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ},
+                   preexec_fn=lambda: os.sched_setaffinity(0, cpus))
     return time.perf_counter() - t0
 
 
 def scaling(f: Path, tmp: Path, sim_seconds: float, n_cores: int, repeats: int, extra: list[str]) -> None:
-    """The sweep's wall time on 1 worker and on every core, fitted by wall(n) = a + b / n (a: the
-    part that does not spread over workers: start-up, point checks, results; b: the runs), and what
-    that model gives on more cores for as many runs a core (an extrapolation, not a measurement)."""
+    """The sweep's wall time on one core and on every core (CPU affinity), fitted by wall(n) = a + b / n
+    (a: the part that does not spread over the cores: start-up, point checks, results; b: the
+    runs), and what that model gives on more cores (an extrapolation, not a measurement)."""
     extra = [x for i, x in enumerate(extra) if x != "--workers" and (i == 0 or extra[i - 1] != "--workers")]
     walls = {1: [], n_cores: []}
     for k in range(repeats):
@@ -106,7 +110,7 @@ def scaling(f: Path, tmp: Path, sim_seconds: float, n_cores: int, repeats: int, 
     w1, wn = (float(np.median(walls[n])) for n in (1, n_cores))
     b = (w1 - wn) / (1.0 - 1.0 / n_cores)
     a = w1 - b
-    print(f"\nscaling: the same sweep on 1 worker {w1:.2f} s, on {n_cores} workers {wn:.2f} s (medians of {repeats}):"
+    print(f"\nscaling: the same sweep on 1 core {w1:.2f} s, on {n_cores} cores {wn:.2f} s (medians of {repeats}):"
           f" speed-up {w1 / wn:.2f}x on {n_cores} cores")
     print(f"  fitted wall(n) = {a:.2f} s + {b:.2f} s / n: {a:.2f} s does not spread over workers")
     print(f"  model for this sweep ({sim_seconds:g} simulated seconds) on more cores, where the runs spread (at most one")
@@ -123,7 +127,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--batch", type=int, help="passed to hylos-sim sweep --batch")
     ap.add_argument("--workers", type=int, help="passed to hylos-sim sweep --workers")
-    ap.add_argument("--scaling", action="store_true", help="also the sweep on 1 worker against every core, and a model "
+    ap.add_argument("--scaling", action="store_true", help="also the sweep on 1 core against every core, and a model "
                     "of more cores")
     args = ap.parse_args()
     n_cores = cores()
