@@ -80,7 +80,8 @@ def test_sweep_rows_of_a_batch_equal_single_runs():
 
 
 def test_plan_follows_the_machine_and_can_be_overridden():
-    assert plan(8, n_cores=2, memory=16 << 30) .__dict__ == {"workers": 2, "batch": 4, "nthread": 2}
+    assert plan(8, n_cores=2, memory=16 << 30) .__dict__ == {"workers": 2, "batch": 4, "nthread": 1}  # a core each
+    assert plan(8, workers=2, n_cores=8, memory=16 << 30).nthread == 4  # the cores left over: physics threads
     assert plan(8, n_cores=2, memory=200 << 20).batch == 1  # little memory: small batches
     assert plan(100, n_cores=4, memory=64 << 30).batch == 16
     assert plan(8, workers=1, batch=3, n_cores=2).__dict__ == {"workers": 1, "batch": 3, "nthread": 2}

@@ -28,7 +28,6 @@ from ..machine import available_memory, cores
 
 MEM_PER_WORLD = 96 << 20  # bytes a world of a batch needs, about: two MjData (14 MB arena each), logs, model
 MAX_BATCH = 16  # a batch reports when it ends: smaller batches, finer progress and resume
-THREADS_PER_WORKER = 2  # batch threads per worker process: one more than its Python side can keep busy
 
 
 @dataclass
@@ -45,10 +44,13 @@ def plan(n_points: int, workers: int | None = None, batch: int | None = None, n_
          memory: int | None = None) -> Plan:
     """Workers, batch size and threads for ``n_points`` runs on this machine.
 
-    One worker process per core, each stepping its batch on two threads: while one worker runs its
-    worlds' Python half, the other's physics keeps the cores busy. The points are spread evenly
-    over the workers, at most :data:`MAX_BATCH` a batch, and no more worlds at once than the
-    available memory holds (:data:`MEM_PER_WORLD` each).
+    One worker process per core, and the cores left over (fewer workers than cores: few points, or
+    ``workers`` given) shared out as the batches' physics threads: with a worker on every core, one
+    thread each (a second thread a worker oversubscribes the cores: 8 runs of paper_irregular on 2
+    cores took 6.19 s against 5.98 s with one, medians of 3 within this shared machine's noise,
+    docs/benchmarks.md). The points are spread evenly over the workers, at most :data:`MAX_BATCH`
+    a batch, and no more worlds at once than the available memory holds (:data:`MEM_PER_WORLD`
+    each).
     """
     n_cores = n_cores or cores()
     n_points = max(n_points, 1)
@@ -59,7 +61,7 @@ def plan(n_points: int, workers: int | None = None, batch: int | None = None, n_
         if memory:
             batch = min(batch, max(1, int(0.8 * memory) // (MEM_PER_WORLD * workers)))
     batch = max(1, batch)
-    nthread = max(1, min(batch, THREADS_PER_WORKER, n_cores))
+    nthread = max(1, min(batch, n_cores // workers))
     return Plan(workers, batch, nthread)
 
 
