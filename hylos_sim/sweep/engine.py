@@ -382,11 +382,13 @@ class SweepRun:
         if rrd_dir:
             Path(rrd_dir).mkdir(exist_ok=True)
         rows = dict(finished)
-        preload_writer()
         how = batches.plan(len(todo), batch=batch)
         self._repair_log()
         futures = {executor.submit(batches.run_batch, str(self.sweep.scenario), group, rrd_dir, nthread or how.nthread): group
                    for group in batches.group(todo, how.batch)}
+        # after the submits: a local pool forks its workers at the first, and a fork must not catch
+        # another thread inside an import (the child would inherit its module locks held)
+        writer = preload_writer()
         k = 0
         lost: list[dict] = []  # points of batches that died with a broken local pool
         with self.log_path.open("a") as log:
@@ -410,6 +412,7 @@ class SweepRun:
                 for row in batch_rows:
                     keep(row)
             # the innocent and the guilty: each lost point again, alone in a fresh worker process
+            writer.join()  # before forking again
             for point in lost:
                 pool, close = batches.local_pool(1)
                 try:
@@ -453,8 +456,9 @@ def results_table(rows: list[dict]):
 def preload_writer() -> "threading.Thread":  # noqa: F821
     """Import what :func:`write_results` needs (PyArrow, and pandas, which PyArrow's first
     conversion imports: 0.4-0.5 s) on a background thread while the runs go on, so that the
-    results are written as soon as the last run ends. The thread is a daemon: a sweep that stops
-    early does not wait for it."""
+    results are written as soon as the last run ends. Start it after the worker processes are
+    forked (join it before forking more). The thread is a daemon: a sweep that stops early does
+    not wait for it."""
     import threading
 
     def load() -> None:
