@@ -285,7 +285,7 @@ def cmd_sweep(args) -> int:
             print(_bar(done, n, state["failed"], state["start"]).lstrip("\r"), file=sys.stderr, flush=True)
 
     try:
-        rows = runner.execute(executor, progress, batch=how.batch)
+        rows = runner.execute(executor, progress, batch=how.batch, nthread=how.nthread)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the finished runs are in runs.jsonl already
         from .signals import exit_code
 

@@ -47,3 +47,10 @@ def test_straight_paths_import_no_scipy():
             "print('scipy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+def test_a_path_that_creeps_and_returns_is_a_point_not_a_nan():
+    x = np.array([0.0, 0.9e-9, 1.8e-9, 0.0])
+    path = ReferencePath(np.arange(4.0), x, np.zeros(4), np.zeros(4))
+    d = path.cross_track([1.0, 0.0], [0.0, 2.0])
+    np.testing.assert_allclose(d, [1.0, 2.0], atol=1e-8)

@@ -74,3 +74,51 @@ def test_read_tick_gathers_the_samples_and_their_orientation_at_once():
     assert R.strides[0] == R.itemsize and R.strides[2] < R.strides[1]
     i, j = probes.columns["platform_xaxis"], probes.columns["platform_zaxis"]
     assert np.array_equal(R[:, :, 0], values[:, i]) and np.array_equal(R[:, :, 2], values[:, j])
+
+
+def test_a_tick_cut_short_leaves_the_sensors_on(monkeypatch):
+    """Ctrl-C between a tick's MuJoCo calls (or an error in one) must not leave the sensor stage off."""
+    import mujoco
+
+    from hylos_sim.plant.sampling import SENSORS_OFF
+    from hylos_sim.sim import simulation as simmod
+
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 1.0})
+    calls, real = [], mujoco.mj_step
+
+    def step(m, d, nstep=1):
+        calls.append(nstep)
+        if len(calls) == 4:  # the fourth call of the tick: a segment with the sensors off
+            assert m.opt.disableflags & SENSORS_OFF
+            raise KeyboardInterrupt
+        real(m, d, nstep=nstep)
+
+    monkeypatch.setattr(simmod.mujoco, "mj_step", step)
+    with pytest.raises(KeyboardInterrupt):
+        sim.step_control()
+    assert not sim.model.opt.disableflags & SENSORS_OFF
+
+
+def test_a_world_mujoco_refuses_in_a_batch_keeps_its_sensors_on(monkeypatch):
+    import mujoco.batch as mjb
+
+    from hylos_sim.plant.sampling import SENSORS_OFF
+    from hylos_sim.sim.batch import LockStep
+
+    sims = [Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 0.5}) for _ in range(2)]
+    lock = LockStep(sims, nthread=1)
+    batch = lock.groups[0].batch
+    calls, real = [], batch.step
+
+    def step(ids=None, nstep=1, **kw):
+        calls.append(nstep)
+        if len(calls) == 2:  # a segment with the sensors off: world 0 steps, world 1 is refused
+            real(np.array([0], dtype=np.int32), nstep=nstep, **kw)
+            raise mjb.SimulationError(np.array([1]), "refused (test)")
+        real(ids, nstep=nstep, **kw)
+
+    monkeypatch.setattr(batch, "step", step)
+    results = lock.run()
+    assert results[1].error is not None and "MuJoCo error" in str(results[1].error)
+    assert results[0].error is None and sims[0].tick == sims[0].n_ticks  # the other went on to its end
+    assert not sims[1].model.opt.disableflags & SENSORS_OFF

@@ -112,3 +112,22 @@ def test_shipped_sweeps_load():
     assert files
     for f in files:
         assert load_sweep(f).points()
+
+
+def test_the_cli_runs_the_batches_on_the_threads_its_plan_gives(tmp_path, monkeypatch):
+    """--workers 1 leaves the other cores to the batch's physics threads: the plan the CLI prints is
+    the one the runs get (execute is not to plan again without the workers)."""
+    from hylos_sim import cli
+    from hylos_sim.sweep import batches
+
+    seen = {}
+
+    def execute(self, executor, progress=None, batch=None, nthread=None):
+        seen.update(batch=batch, nthread=nthread)
+        raise KeyboardInterrupt  # stop there: the sweep reports an interruption
+
+    monkeypatch.setattr(SweepRun, "execute", execute)
+    monkeypatch.setattr(batches, "cores", lambda: 4)
+    f = sweep_file(tmp_path, '"run.seed" = [0, 1, 2, 3]')
+    assert cli.main(["sweep", str(f), "--workers", "1", "--out", str(tmp_path / "o"), "--quiet"]) != 0
+    assert seen == {"batch": 4, "nthread": 4}

@@ -93,6 +93,7 @@ class _Group:
             except mjb.SimulationError as exc:  # these worlds kept their state; the others stepped
                 for row in exc.ids:
                     k = self.members[int(row)]
+                    sims[k]._opt.disableflags = sims[k]._sensor_flags[True]  # a stopped world's sensors on
                     lock._stop(k, SimulationError(f"MuJoCo error: {self.batch.error(int(row))}", sims[k].time))
                 left = [(row, k) for row, k, *_ in worlds if not lock.done[k]]
                 if left:  # the rest of the tick without them

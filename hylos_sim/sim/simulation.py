@@ -240,14 +240,17 @@ class Simulation:
         if not self.begin_tick():
             return False
         m, d, opt, flags = self.model, self.data, self._opt, self._sensor_flags
-        for n, on, write in self.segments:  # the sensors computed where they are read (sampling.tick_segments)
-            if write:
-                self._apply(self.targets)
-            opt.disableflags = flags[on]
-            if n > STEP_CHUNK:
-                _step(m, d, n)
-            elif n:
-                mujoco.mj_step(m, d, nstep=n)
+        try:
+            for n, on, write in self.segments:  # the sensors computed where they are read (sampling.tick_segments)
+                if write:
+                    self._apply(self.targets)
+                opt.disableflags = flags[on]
+                if n > STEP_CHUNK:
+                    _step(m, d, n)
+                elif n:
+                    mujoco.mj_step(m, d, nstep=n)
+        finally:  # a tick cut short (Ctrl-C between chunks, an error) leaves the sensors on
+            opt.disableflags = flags[True]
         return self.end_tick()
 
     def begin_tick(self) -> bool:

@@ -154,7 +154,8 @@ class ReferencePath:
             lo = np.clip(lo, 0, len(pts) - 2)
             a, b = pts[lo], pts[lo + 1]
             e = b - a
-            s = np.clip(np.einsum("ij,ij->i", q - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
+            ee = np.einsum("ij,ij->i", e, e)  # 0 for a segment between two equal vertices: its point
+            s = np.clip(np.einsum("ij,ij->i", q - a, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
             best = np.minimum(best, np.hypot(*(q - (a + s[:, None] * e)).T))
         return best
 
@@ -171,6 +172,8 @@ def _straight(pts: np.ndarray) -> np.ndarray | None:
     d = pts - pts[0]
     far = d[np.argmax(np.einsum("ij,ij->i", d, d))]
     length = float(np.hypot(*far))
+    if not length > STRAIGHT_TOL:  # all within the tolerance of one point: a point, not a line
+        return None
     u = far / length
     if np.max(np.abs(d[:, 0] * u[1] - d[:, 1] * u[0])) > STRAIGHT_TOL:
         return None
