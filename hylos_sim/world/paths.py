@@ -59,16 +59,21 @@ class ArcPath(PathBase):
             raise ConfigError(source, f"{prefix}.angle_deg", "must not be zero")
 
 
+def _check_points(points: list, width: int, form: str, source, prefix: str) -> None:
+    """At least one point, each of ``width`` numbers (``form``: their names), else the ConfigError naming it."""
+    if len(points) < 1:
+        raise ConfigError(source, f"{prefix}.points", "needs at least one point")
+    for i, p in enumerate(points):
+        if len(p) != width:
+            raise ConfigError(source, f"{prefix}.points[{i}]", f"must be {form} (got {p})")
+
+
 @dataclass
 class SplinePath(PathBase):
     points: list[list[float]] = field([], unit="m", doc="[[x, y], ...] world points after the start")
 
     def validate(self, source, prefix):
-        if len(self.points) < 1:
-            raise ConfigError(source, f"{prefix}.points", "needs at least one point")
-        for i, p in enumerate(self.points):
-            if len(p) != 2:
-                raise ConfigError(source, f"{prefix}.points[{i}]", f"must be [x, y] (got {p})")
+        _check_points(self.points, 2, "[x, y]", source, prefix)
 
 
 @dataclass
@@ -76,11 +81,7 @@ class WaypointsPath(PathBase):
     points: list[list[float]] = field([], doc="[[x, y, yaw_deg], ...] world poses after the start")
 
     def validate(self, source, prefix):
-        if len(self.points) < 1:
-            raise ConfigError(source, f"{prefix}.points", "needs at least one point")
-        for i, p in enumerate(self.points):
-            if len(p) != 3:
-                raise ConfigError(source, f"{prefix}.points[{i}]", f"must be [x, y, yaw_deg] (got {p})")
+        _check_points(self.points, 3, "[x, y, yaw_deg]", source, prefix)
 
 
 KINDS = {"line": LinePath, "arc": ArcPath, "spline": SplinePath, "waypoints": WaypointsPath}
