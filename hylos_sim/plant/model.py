@@ -13,6 +13,7 @@ import numpy as np
 from ..control.kinematics import JOINTS, LEGS, RobotParams, attitude, leg_kinematics
 from ..data import MODEL_DIR
 from .sampling import add_probes
+from .views import as_slice
 from ..world.terrain import Terrain
 
 ROBOT_XML = MODEL_DIR / "hylos.xml"
@@ -196,6 +197,7 @@ class Indices:
         self.qpos = np.array([m.joint(n).qposadr[0] for n in names])
         self.qvel = np.array([m.joint(n).dofadr[0] for n in names])
         self.ctrl = np.array([m.actuator(n).id for n in names])
+        self.ctrl_slice = as_slice(self.ctrl)  # the same, a slice where they run in order (they do): a view, no gather
         self.encoder = np.array([m.sensor(f"{n}_pos").adr[0] for n in names])
         self.platform = int(m.body("platform").id)
         self.imu_site = int(m.site("imu").id)

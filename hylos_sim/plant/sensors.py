@@ -25,7 +25,7 @@ from ..control.kinematics import GRAVITY, LEGS, euler_from_matrix
 from ..control.ports import Measurement
 from .model import Indices
 from .config import SensorsConfig
-from .views import DataViews, as_slice, grid_view
+from .views import DataViews, grid_view
 
 
 
@@ -361,7 +361,7 @@ class SensorSuite:
         self.encoders = Encoders(cfg.encoders, rng)
         self.localisation = Localisation(cfg.localisation, rng)
         self.force = ForceSensors(m, cfg.force, rng) if cfg.force.enabled else None
-        self._views = DataViews(lambda d, idx: (d.actuator_force, as_slice(idx.ctrl)))
+        self._views = DataViews(lambda d, idx: (d.actuator_force, idx.ctrl_slice))
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
         """IMU samples taken since the last read (see :meth:`Inclinometer.feed`)."""

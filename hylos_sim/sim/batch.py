@@ -67,7 +67,7 @@ class _Group:
             whole = len(mine) == len(self.members) and len(by) == 1
             plan = self._plans[key] = [
                 (segments, None if whole else np.array([row for row, _ in rk], dtype=np.int32),
-                 [(row, k, sims[k]._opt, sims[k]._sensor_flags, sims[k].idx.ctrl) for row, k in rk])
+                 [(row, k, sims[k]._opt, sims[k]._sensor_flags, sims[k].idx.ctrl_slice) for row, k in rk])
                 for segments, rk in by.items()]
         return plan
 

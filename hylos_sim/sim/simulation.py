@@ -27,7 +27,6 @@ from ..control.ports import ControllerOutputError, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
 from ..plant.sampling import SENSORS_OFF, ProbeReader, tick_segments
-from ..plant.views import as_slice
 from ..plant.sensors import SensorSuite
 from ..scenario import Scenario, load_scenario
 from ..machine import available_memory
@@ -204,7 +203,6 @@ class Simulation:
         self._warning_counts = self.data.warning.number  # MuJoCo counts into it
         self._warnings_seen: bytes | None = None  # all of MuJoCo's counts at the last check (_check_warnings)
         self._ctrl = self.data.ctrl
-        self._ctrl_index = as_slice(self.idx.ctrl)  # the actuators in order: a slice, a strided copy
         self._dt = float(self.model.opt.timestep)
         self._tick_span = sum(self._steps) * self._dt  # s: a tick's physics steps (the warnings' stop time)
         self._grid_tolerance = 0.25 * self._dt  # s: how far the first probe sample may be from the tick's start
@@ -224,7 +222,7 @@ class Simulation:
         return self.log.time
 
     def _apply(self, targets: np.ndarray) -> None:
-        self._ctrl[self._ctrl_index] = targets
+        self._ctrl[self.idx.ctrl_slice] = targets
 
     def step_control(self) -> bool:
         """Advance one control period: True when a tick was run, False (and nothing done) once the
