@@ -144,13 +144,12 @@ class _Layout:
         self.parts = _merged(self.parts, widths or {}, max(sl.stop for sl in c.values()))
         self.per_leg = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
         self.legs = _leg_block({name: c[f"{LEGS[0]}_{name}"] for name in self.per_leg}, self.per_leg)
-        self.axes = as_slice(np.r_[c["platform_xaxis"], c["platform_yaxis"], c["platform_zaxis"]])
 
     def fill(self, arrays: dict[str, np.ndarray], raw: np.ndarray, a: int, b: int) -> None:
         """Rows a:b of the fields from the probe samples ``raw`` (b - a, K)."""
         for name, dst, src in self.parts:
             arrays[name][a:b, dst] = raw[:, src]
-        arrays["xmat"][a:b] = raw[:, self.axes].reshape(b - a, 3, 3).transpose(0, 2, 1)  # the axes are R's columns
+        arrays["xmat"][a:b] = self.reader.orientation(raw)
         if self.legs is not None:
             start, stride, fields = self.legs
             legs = raw[:, start: start + N_LEGS * stride].reshape(b - a, N_LEGS, stride)
