@@ -68,16 +68,11 @@ def replay_alone(sim: Simulation, bare_m, start_d, targets) -> float:
 
 
 def replay_segments(sim: Simulation, targets) -> None:
-    """mj_step alone on the scenario's model, replaying ``targets`` as the loop steps a tick: in its
-    segments, MuJoCo's sensor stage on only where the loop reads sensors (plant.sampling)."""
-    m, d, opt, flags, ctrl = sim.model, sim.data, sim.model.opt, sim._sensor_flags, sim.idx.ctrl
+    """mj_step alone on the scenario's model, replaying ``targets`` as the loop steps a tick
+    (:meth:`.Simulation.physics`: in its segments, the sensor stage on only where read)."""
     for tg in targets:
-        for n, on, write in sim.segments:
-            if write:
-                d.ctrl[ctrl] = tg
-            opt.disableflags = flags[on]
-            if n:
-                mujoco.mj_step(m, d, nstep=n)
+        sim.targets = tg
+        sim.physics()
 
 
 def paired_chunks(sim: Simulation, alone: list | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:

@@ -232,11 +232,17 @@ class Simulation:
         ``run.latency`` (at once when it is zero). MuJoCo samples the probes while it steps
         (:mod:`.sampling`); the tick's samples go to the truth log and the inclinometer after.
         MuJoCo's sensor stage runs only on the steps whose sensors are read (``self.segments``).
-        The tick is :meth:`begin_tick`, the physics, :meth:`end_tick`: a lock-step batch
+        The tick is :meth:`begin_tick`, :meth:`physics`, :meth:`end_tick`: a lock-step batch
         (:mod:`.batch`) does the physics of many simulations at once between the two halves.
         """
         if not self.begin_tick():
             return False
+        self.physics()
+        return self.end_tick()
+
+    def physics(self) -> None:
+        """The tick's physics steps, in its segments: ``self.targets`` written where the latency
+        ends, MuJoCo's sensor stage on only where sensors are read (:func:`.sampling.tick_segments`)."""
         m, d, opt, flags = self.model, self.data, self._opt, self._sensor_flags
         try:
             for n, on, write in self.segments:  # the sensors computed where they are read (sampling.tick_segments)
@@ -249,7 +255,6 @@ class Simulation:
                     mujoco.mj_step(m, d, nstep=n)
         finally:  # a tick cut short (Ctrl-C between chunks, an error) leaves the sensors on
             opt.disableflags = flags[True]
-        return self.end_tick()
 
     def begin_tick(self) -> bool:
         """The tick's first half: read the sensors, run the controller (its targets: ``self.targets``,
