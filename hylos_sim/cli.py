@@ -384,12 +384,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+SIMULATING = ("run", "inspect", "sweep")  # the commands that load MuJoCo
+
+
+def _import_mujoco_without_opengl() -> None:
+    """Import MuJoCo without an OpenGL backend.
+
+    With ``MUJOCO_GL`` unset, ``import mujoco`` loads GLFW for its renderer (about 50 ms, a
+    subprocess asking GLFW's version included: a fifth of the import) although most commands
+    render nothing. MuJoCo is imported here with ``MUJOCO_GL=disable`` and the variable is
+    unset again at once, so that nothing else (a video, a worker process) sees it: a video
+    chooses its backend when one is asked for and puts that backend's context class in place
+    (:func:`.record.video.make_renderer`). A ``MUJOCO_GL`` the user set is left to MuJoCo.
+    """
+    if "mujoco" in sys.modules or os.environ.get("MUJOCO_GL", "").strip():
+        return
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco  # noqa: F401
+    finally:
+        del os.environ["MUJOCO_GL"]
+
+
 def main(argv: list[str] | None = None) -> int:
     from .signals import exit_code, install
 
     try:
         install()  # SIGTERM as Ctrl-C
         args = build_parser().parse_args(argv)
+        if args.command in SIMULATING:
+            _import_mujoco_without_opengl()
         return args.func(args)
     except HylosError as exc:
         print(f"hylos-sim: error: {exc}", file=sys.stderr)

@@ -127,19 +127,22 @@ def _context_class(backend: str) -> Iterator[None]:
 
     MuJoCo picks the context class from ``MUJOCO_GL`` when it is imported, which in this package
     happens before any video is asked for; when ``MUJOCO_GL`` was unset it picked GLFW, which needs
-    a display. The Renderer reads the class from ``mujoco.rendering.classic.gl_context`` when it
-    is built, so the chosen backend's class is put there for that moment only.
+    a display, and the CLI imports it with none at all (``hylos_sim.cli``: it renders nothing
+    else). The Renderer reads the class from ``mujoco.rendering.classic.gl_context`` when it is
+    built, so the chosen backend's class is put there for that moment only.
     """
     _, chosen = _candidates()
-    if chosen or backend == "glfw":
+    if chosen:
         yield
         return
     from mujoco.rendering.classic import gl_context
 
     if backend == "egl":
         from mujoco.egl import GLContext
-    else:
+    elif backend == "osmesa":
         from mujoco.osmesa import GLContext
+    else:
+        from mujoco.glfw import GLContext
     before = getattr(gl_context, "GLContext", None)
     gl_context.GLContext = GLContext
     try:
