@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 __version__ = "0.1.0"
 
 # distribution name -> key in versions(): what a run's numbers depend on
@@ -13,7 +15,14 @@ def versions() -> dict[str, str]:
 
     Nothing is imported (Rerun is not loaded for a run that writes no recording); a package
     missing from the metadata (a source tree on the path) is asked for its ``__version__``.
+    Read once a process (the metadata lookup costs about 40 ms; the installed packages do not
+    change under a running process); each call gives a new dict.
     """
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=None)
+def _versions() -> tuple[tuple[str, str], ...]:
     from importlib import import_module, metadata
 
     out = {"hylos_sim": __version__}
@@ -25,4 +34,4 @@ def versions() -> dict[str, str]:
                 out[key] = str(getattr(import_module(key.replace("_sdk", "")), "__version__", "unknown"))
             except ImportError:
                 out[key] = "not installed"
-    return out
+    return tuple(out.items())

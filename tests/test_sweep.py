@@ -1,6 +1,8 @@
 """Sweeps on the embedded Dask engine: same metrics as single runs, failures recorded, resume."""
 
 import json
+import subprocess
+import sys
 
 import pyarrow.parquet as pq
 import pytest
@@ -131,3 +133,62 @@ def test_the_cli_runs_the_batches_on_the_threads_its_plan_gives(tmp_path, monkey
     f = sweep_file(tmp_path, '"run.seed" = [0, 1, 2, 3]')
     assert cli.main(["sweep", str(f), "--workers", "1", "--out", str(tmp_path / "o"), "--quiet"]) != 0
     assert seen == {"batch": 4, "nthread": 4}
+
+
+def _row(overrides, metrics, error=None, failures=(), wall=1.5):
+    return {"run_id": run_id(overrides), "overrides": overrides, "metrics": metrics, "error": error,
+            "failures": list(failures), "passed": error is None and not failures, "wall_s": wall}
+
+
+RESULT_ROWS = [  # every kind of column a results table can have
+    _row({"run.seed": 1, "path.speed": 0.1, "terrain.kind": "flat", "sensors.force.enabled": True, "x.list": [1, 2]},
+         {"pitch_error_max_deg": 0.123456789012345, "roll_error_max_deg": None, "big": 2**62, "nothing": None}),
+    _row({"run.seed": 2, "path.speed": 1, "terrain.kind": "2020-01-01", "sensors.force.enabled": False,
+          "x.list": {"a": 1}}, {"pitch_error_max_deg": 5e-324, "roll_error_max_deg": 1.7976931348623157e308,
+                                "big": -(2**63), "nothing": None}, error="SimulationError: tipover \u00e9", wall=0.0),
+    _row({"run.seed": 3, "path.speed": None, "extra": 1.0}, {"pitch_error_max_deg": 1 / 3}, failures=["a", "b"]),
+]
+
+
+@pytest.mark.parametrize("rows", [RESULT_ROWS, RESULT_ROWS[:1]])
+def test_results_table_is_what_pyarrow_converts_without_importing_pandas(rows):
+    """The table parsed from JSON lines is the one pa.table makes of the same columns (types and values)."""
+    import pyarrow as pa
+
+    from hylos_sim.sweep.engine import results_table
+
+    table = results_table(rows)
+    cols = {name: table.column(name).to_pylist() for name in table.column_names}
+    expected = pa.table(cols)
+    assert table.schema.equals(expected.schema) and table.equals(expected)
+    assert table.column("big").type == pa.int64() and table.column("path.speed").type == pa.float64()
+    assert table.column("nothing").type == pa.null() and table.column("terrain.kind").type == pa.string()
+    assert cols["pitch_error_max_deg"] == [r["metrics"].get("pitch_error_max_deg") for r in rows]  # bit for bit
+
+
+@pytest.mark.parametrize("odd", [{"mixed": "a"}, {"mixed": float("nan")}, {"mixed": 2**64}, {"mixed": True}])
+def test_results_table_leaves_odd_columns_to_pyarrow(odd):
+    """A column of mixed kinds, a float JSON cannot hold or an int beyond int64 is converted by pa.table, as before."""
+    import pyarrow as pa
+
+    from hylos_sim.sweep.engine import results_table
+
+    rows = [_row({"run.seed": 1, "mixed": 1}, {"m": 1.0}), _row({"run.seed": 2, **odd}, {"m": 2.0})]
+    try:
+        expected = pa.table({"mixed": [1, odd["mixed"]]}).column("mixed")
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError) as exc:
+        with pytest.raises(type(exc)):
+            results_table(rows)
+        return
+    got = results_table(rows).column("mixed")
+    assert got.type == expected.type and got.to_pylist()[0] == 1
+
+
+def test_writing_results_imports_no_pandas(tmp_path):
+    code = ("import sys; from pathlib import Path; from hylos_sim.sweep.engine import write_results\n"
+            f"rows = {RESULT_ROWS!r}\n"
+            f"write_results(rows, Path({str(tmp_path)!r}), csv=True)\n"
+            "print('pandas' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    assert pq.read_table(tmp_path / "results.parquet").num_rows == len(RESULT_ROWS)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 from concurrent.futures import Executor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -434,7 +435,16 @@ def _jsonable(v):
 
 
 def results_table(rows: list[dict]):
-    """One row per run: its overrides (a column per key), every metric, pass, failures, error."""
+    """One row per run: its overrides (a column per key), every metric, pass, failures, error.
+
+    The columns are Python lists of JSON scalars. PyArrow's conversion of Python objects
+    (``pa.table`` on lists) imports pandas, 0.3-0.4 s of CPU in a sweep's process, only to ask
+    whether the lists are pandas objects; so where every column has one type that the
+    conversion would infer too (:func:`_arrow_type`), the table is parsed from JSON lines with
+    that schema instead (PyArrow's JSON reader, no pandas): the same table, value for value
+    (``tests/test_sweep.py``). Any other column (mixed types, a float that JSON cannot hold)
+    goes through ``pa.table`` as before.
+    """
     import pyarrow as pa
 
     keys = sorted({k for r in rows for k in r["overrides"]})
@@ -450,23 +460,59 @@ def results_table(rows: list[dict]):
     cols["error"] = [r["error"] or "" for r in rows]
     cols["wall_s"] = [float(r["wall_s"]) for r in rows]
     cols["overrides"] = [json.dumps(r["overrides"], sort_keys=True, default=_jsonable) for r in rows]
-    return pa.table(cols)
+    types = [_arrow_type(pa, v) for v in cols.values()]
+    if not rows or any(t is None for t in types):
+        return pa.table(cols)
+    import io
+
+    import pyarrow.json as pj
+
+    schema = pa.schema(list(zip(cols, types)))
+    names = list(cols)
+    lines = "".join(json.dumps(dict(zip(names, vals))) + "\n" for vals in zip(*cols.values())).encode()
+    table = pj.read_json(io.BytesIO(lines), read_options=pj.ReadOptions(use_threads=False, block_size=len(lines) + 1),
+                         parse_options=pj.ParseOptions(explicit_schema=schema, unexpected_field_behavior="error"))
+    return table.select(names)
+
+
+INT64 = (-(2**63), 2**63 - 1)
+
+
+def _arrow_type(pa, values: list):
+    """The Arrow type ``pa.array(values)`` infers for a column of JSON scalars, where it is one of
+    null, bool, int64, float64 and string; None for anything else (mixed kinds, an int beyond
+    int64, a float that is not finite: JSON holds no NaN or infinity)."""
+    kinds = {type(v) for v in values} - {type(None)}
+    if not kinds:
+        return pa.null()
+    if kinds == {bool}:
+        return pa.bool_()
+    if kinds == {str}:
+        return pa.string()
+    if kinds == {int}:
+        return pa.int64() if all(v is None or INT64[0] <= v <= INT64[1] for v in values) else None
+    if kinds <= {int, float}:
+        return pa.float64() if all(v is None or math.isfinite(v) for v in values) else None
+    return None
 
 
 def preload_writer() -> "threading.Thread":  # noqa: F821
-    """Import what :func:`write_results` needs (PyArrow, and pandas, which PyArrow's first
-    conversion imports: 0.4-0.5 s) on a background thread while the runs go on, so that the
-    results are written as soon as the last run ends. Start it after the worker processes are
-    forked (join it before forking more). The thread is a daemon: a sweep that stops early does
-    not wait for it."""
+    """Import what :func:`write_results` needs (PyArrow with its JSON reader and Parquet writer:
+    about 0.15 s) and read the versions it stamps (:func:`.version.versions`, whose package
+    metadata takes 40 ms more) on a background thread while the runs go on, so that the results
+    are written as soon as the last run ends. Start it after the worker processes are forked
+    (join it before forking more). The thread is a daemon: a sweep that stops early does not
+    wait for it."""
     import threading
 
     def load() -> None:
         try:
-            import pyarrow as pa
-            import pyarrow.parquet  # noqa: F401
+            from ..version import versions
 
-            pa.array([0.0])  # the conversion's own imports
+            versions()
+            import pyarrow  # noqa: F401
+            import pyarrow.json  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
         except Exception:  # write_results will say what is missing
             pass
 
