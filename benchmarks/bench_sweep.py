@@ -11,9 +11,10 @@ seconds per wall second. Two ceilings: the robot's physics alone (no probes, no 
 every sensor of the robot at every step: the figure), and the project's model stepped as the
 sweep steps it (robot + probes, MuJoCo's sensor stage on only where read).
 
-The two alternate, ``repeats`` times; each repeat's ratio pairs a sweep with the ceiling measured
-next to it, and the median of those ratios is the figure (the machine is shared: single timings
-move by tens of per cent).
+The two alternate, ``repeats`` times; each repeat's ratio pairs a sweep with the mean of the
+ceilings measured just before and just after it, and the median of those ratios is the figure
+(the machine is shared: single timings move by tens of per cent, and the ceiling on both sides
+of a sweep follows the machine's drift through it).
 """
 
 from __future__ import annotations
@@ -144,16 +145,22 @@ def main() -> None:
         f = Path(tmp) / "s.toml"
         f.write_text(f'[sweep]\nscenario = "{SCENARIO}"\n[fixed]\n"run.duration" = {args.seconds}\n'
                      f'[vary]\n"terrain.seed" = {{ range = [0, {args.runs}] }}\n')
+        def ceilings() -> np.ndarray:
+            return np.array([ceiling(pool, n_cores, False, sim_seconds), ceiling(pool, n_cores, True, sim_seconds)])
+
+        before = ceilings()
         for k in range(args.repeats):
-            c_model = ceiling(pool, n_cores, False, sim_seconds)
-            c_robot = ceiling(pool, n_cores, True, sim_seconds)
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "hylos_sim", "sweep", str(f), "--out", str(Path(tmp) / f"o{k}"),
                             "--quiet", *extra], check=True, stdout=subprocess.DEVNULL, env={**os.environ})
             rate = sim_seconds / (time.perf_counter() - t0)
+            after = ceilings()
+            c_model, c_robot = 0.5 * (before + after)  # the ceiling on either side of the sweep
             rows.append((rate, c_model, c_robot))
             print(f"  repeat {k}: sweep end to end {rate:5.1f} sim-s/s; ceiling {c_model:5.1f} (project's model), "
-                  f"{c_robot:5.1f} (robot alone); ratios {rate / c_model:.3f}, {rate / c_robot:.3f}", flush=True)
+                  f"{c_robot:5.1f} (robot alone; {before[1]:.1f} before, {after[1]:.1f} after); ratios "
+                  f"{rate / c_model:.3f}, {rate / c_robot:.3f}", flush=True)
+            before = after
         if args.scaling and n_cores > 1:
             scaling(f, Path(tmp), sim_seconds, n_cores, args.repeats, extra)
     pool.close()
