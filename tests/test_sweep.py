@@ -151,15 +151,17 @@ RESULT_ROWS = [  # every kind of column a results table can have
 
 
 @pytest.mark.parametrize("rows", [RESULT_ROWS, RESULT_ROWS[:1]])
-def test_results_table_is_what_pyarrow_converts_without_importing_pandas(rows):
+def test_results_table_is_what_pyarrow_converts_without_importing_pandas(rows, monkeypatch):
     """The table parsed from JSON lines is the one pa.table makes of the same columns (types and values)."""
     import pyarrow as pa
 
+    from hylos_sim.sweep import engine
     from hylos_sim.sweep.engine import results_table
 
     table = results_table(rows)
     cols = {name: table.column(name).to_pylist() for name in table.column_names}
-    expected = pa.table(cols)
+    monkeypatch.setattr(engine, "_arrow_type", lambda pa, values: None)  # every column through pa.table
+    expected = results_table(rows)
     assert table.schema.equals(expected.schema) and table.equals(expected)
     assert table.column("big").type == pa.int64() and table.column("path.speed").type == pa.float64()
     assert table.column("nothing").type == pa.null() and table.column("terrain.kind").type == pa.string()
