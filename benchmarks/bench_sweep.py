@@ -20,6 +20,7 @@ of a sweep follows the machine's drift through it).
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing as mp
 import os
 import subprocess
@@ -99,26 +100,43 @@ def sweep_wall(f: Path, out: Path, n_cores: int, extra: list[str]) -> float:
     return time.perf_counter() - t0
 
 
-def scaling(f: Path, tmp: Path, sim_seconds: float, n_cores: int, repeats: int, extra: list[str]) -> None:
-    """The sweep's wall time on one core and on every core (CPU affinity), fitted by wall(n) = a + b / n
-    (a: the part that does not spread over the cores: start-up, point checks, results; b: the
-    runs), and what that model gives on more cores (an extrapolation, not a measurement)."""
+def scaling(f: Path, tmp: Path, runs: int, seconds: float, n_cores: int, repeats: int, extra: list[str]) -> None:
+    """How the sweep grows with cores, from parts measured here on 1 core and on every core (CPU
+    affinity): the part that is not the runs (the same sweep at 0.2 s a run: start-up, point
+    checks, workers, results) and a run's cost with one core busy and with every core busy (the
+    full sweep less that part, per run a core). The model for n cores: that part plus the runs of
+    the busiest core, ceil(runs / n) of them at the every-core cost: a simulation, not a
+    measurement beyond the cores of this machine (it assumes a core is as slow with n busy as
+    with all of this machine's)."""
     extra = [x for i, x in enumerate(extra) if x != "--workers" and (i == 0 or extra[i - 1] != "--workers")]
-    walls = {1: [], n_cores: []}
+    short = tmp / "short.toml"
+    text = f.read_text()
+    assert f'"run.duration" = {seconds}' in text
+    short.write_text(text.replace(f'"run.duration" = {seconds}', '"run.duration" = 0.2'))
+    walls: dict[tuple[str, int], list[float]] = {}
     for k in range(repeats):
-        for n in walls:
-            walls[n].append(sweep_wall(f, tmp / f"s{n}_{k}", n, extra))
-    w1, wn = (float(np.median(walls[n])) for n in (1, n_cores))
-    b = (w1 - wn) / (1.0 - 1.0 / n_cores)
-    a = w1 - b
-    print(f"\nscaling: the same sweep on 1 core {w1:.2f} s, on {n_cores} cores {wn:.2f} s (medians of {repeats}):"
-          f" speed-up {w1 / wn:.2f}x on {n_cores} cores")
-    print(f"  fitted wall(n) = {a:.2f} s + {b:.2f} s / n: {a:.2f} s does not spread over workers")
-    print(f"  model for this sweep ({sim_seconds:g} simulated seconds) on more cores, where the runs spread (at most one")
-    print("  batch a core): an extrapolation, not a measurement; 'share' is sweep throughput over n cores' runs alone")
-    for n in (1, n_cores, 4, 8):
-        wall = a + b / n
-        print(f"    {n:2d} cores: {wall:5.2f} s, {sim_seconds / wall:6.1f} sim-s/s, share {b / (n * a + b):.2f}")
+        for n in (1, n_cores):
+            for name, sweep in (("full", f), ("short", short)):
+                walls.setdefault((name, n), []).append(sweep_wall(sweep, tmp / f"{name}{n}_{k}", n, extra))
+    w = {key: float(np.median(v)) for key, v in walls.items()}
+    fixed = {n: w[("short", n)] for n in (1, n_cores)}
+    per_run = {n: (w[("full", n)] - fixed[n]) / math.ceil(runs / n) for n in (1, n_cores)}  # a core's cost per run
+    print(f"\nscaling (medians of {repeats}; CPU affinity): the sweep on 1 core {w[('full', 1)]:.2f} s, on {n_cores} cores "
+          f"{w[('full', n_cores)]:.2f} s: speed-up {w[('full', 1)] / w[('full', n_cores)]:.2f}x")
+    print(f"  besides the runs (the same sweep at 0.2 s a run): {fixed[1]:.2f} s on 1 core, {fixed[n_cores]:.2f} s on {n_cores}")
+    print(f"  a run ({seconds:g} s) on a core: {per_run[1]:.2f} s with one core busy, {per_run[n_cores]:.2f} s with {n_cores} "
+          f"busy ({per_run[n_cores] / per_run[1]:.2f}x: the cores slow each other on this host)")
+    print(f"  model on n cores: {fixed[n_cores]:.2f} s + ceil(runs / n) x {per_run[n_cores]:.2f} s, the cores as slow as "
+          f"with {n_cores} busy (a simulation beyond {n_cores} cores, not a measurement):")
+    for count in (runs, 8 * runs):
+        for n in (1, n_cores, 4, 8, 16):
+            if n == 1:
+                wall = fixed[1] + count * per_run[1]
+            else:
+                wall = fixed[n_cores] + math.ceil(count / n) * per_run[n_cores]
+            ideal = count * seconds / (n * seconds / per_run[1])  # n cores at the one-busy-core speed, nothing else
+            print(f"    {count:3d} runs, {n:2d} cores: {wall:6.2f} s, {count * seconds / wall:6.1f} sim-s/s, "
+                  f"{ideal / wall:.2f} of n x one core's runs")
 
 
 def main() -> None:
@@ -128,8 +146,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--batch", type=int, help="passed to hylos-sim sweep --batch")
     ap.add_argument("--workers", type=int, help="passed to hylos-sim sweep --workers")
-    ap.add_argument("--scaling", action="store_true", help="also the sweep on 1 core against every core, and a model "
-                    "of more cores")
+    ap.add_argument("--scaling", action="store_true", help="also the sweep on 1 core and on every core, "
+                    "the part besides the runs, and a model of more cores")
     args = ap.parse_args()
     n_cores = cores()
     points = [{"run.duration": args.seconds, "terrain.seed": k} for k in range(args.runs)]
@@ -162,7 +180,7 @@ def main() -> None:
                   f"{rate / c_model:.3f}, {rate / c_robot:.3f}", flush=True)
             before = after
         if args.scaling and n_cores > 1:
-            scaling(f, Path(tmp), sim_seconds, n_cores, args.repeats, extra)
+            scaling(f, Path(tmp), args.runs, args.seconds, n_cores, args.repeats, extra)
     pool.close()
     r = np.array(rows)
     print(f"median over {args.repeats} repeats: sweep end to end {np.median(r[:, 0]):.1f} sim-s/s against a ceiling of "
