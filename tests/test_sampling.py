@@ -34,7 +34,8 @@ def test_segments_refuse_impossible_ticks(args):
 def _run(every_step: bool) -> Simulation:
     sim = Simulation.from_file(SCENARIO_DIR / "paper_slopes.toml", {"run.duration": 3.0, "run.latency": 0.025})
     if every_step:  # the sensors computed at every step: one segment each side of the latency
-        before, after = sim._steps
+        run = sim.scenario.run
+        before, after = run.latency_steps, run.steps_per_control - run.latency_steps
         sim.segments = ((before, True, False), (after, True, True))
     read, sim.read = sim.sensors.read, []
     sim.sensors.read = lambda d, idx: sim.read.append(read(d, idx)) or sim.read[-1]

@@ -62,7 +62,8 @@ def test_robot_starts_resting_on_the_terrain_wherever_its_height():
 
 def test_control_latency_delays_the_targets():
     sim = Simulation.from_file(FLAT, {"run.latency": 0.03, "run.duration": 2.0})
-    assert sim._steps == (30, 70)  # steps before and after the targets act
+    before = [n for n, _, write in sim.segments[: [w for _, _, w in sim.segments].index(True)]]
+    assert (sum(before), sum(n for n, _, _ in sim.segments)) == (30, 100)  # steps before the targets act, in all
     sim.step_control()
     assert np.all(sim.data.ctrl == sim.ticks.targets[0])
     # the velocity targets act from 30 ms on: before, the joints kept the zero targets of the start

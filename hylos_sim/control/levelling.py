@@ -27,7 +27,6 @@ from .kinematics import GRAVITY, LegState, RobotParams  # noqa: F401 (GRAVITY: f
 from .posture import TWIST_MODE, normal_forces  # noqa: F401 (normal_forces: part of this module's interface)
 
 
-
 def twist_vector(points: np.ndarray) -> np.ndarray:
     """Unit twist vector (4,) of four contacts (4, 3) in R: orthogonal to span{1, x_i, y_i}.
 

@@ -192,7 +192,6 @@ class Simulation:
         self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control, self._probes)
         self.ticks = TickLog(self.n_ticks)
         self._probes.start(self.model, self.data)
-        self._steps = (run.latency_steps, run.steps_per_control - run.latency_steps)  # before and after the targets act
         self.segments = tick_segments(run.steps_per_control, run.latency_steps, run.steps_per_sample)
         self._opt = self.model.opt
         flags = int(self._opt.disableflags)
@@ -204,7 +203,7 @@ class Simulation:
         self._warnings_seen: bytes | None = None  # all of MuJoCo's counts at the last check (_check_warnings)
         self._ctrl = self.data.ctrl
         self._dt = float(self.model.opt.timestep)
-        self._tick_span = sum(self._steps) * self._dt  # s: a tick's physics steps (the warnings' stop time)
+        self._tick_span = run.steps_per_control * self._dt  # s: a tick's physics steps (the warnings' stop time)
         self._grid_tolerance = 0.25 * self._dt  # s: how far the first probe sample may be from the tick's start
         self.log = RunLog(sc, self.model, self.terrain, self.path, self.params, self.idx, self.truth, self.ticks,
                           float(self.data.time))
@@ -258,7 +257,7 @@ class Simulation:
 
     def begin_tick(self) -> bool:
         """The tick's first half: read the sensors, run the controller (its targets: ``self.targets``,
-        to write after the ``self._steps[0]`` physics steps of latency); False when the run is over."""
+        to write after ``run.latency``: where ``self.segments`` says); False when the run is over."""
         if self.tick >= self.n_ticks:
             return False
         d = self.data
