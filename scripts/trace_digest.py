@@ -32,7 +32,9 @@ def digest(path, posture: bool) -> dict:
     h = hashlib.sha256()
     for name in TRUTH:
         h.update(np.ascontiguousarray(getattr(result.truth, name)[: result.truth.n]).tobytes())
-    h.update(np.ascontiguousarray(result.ticks.array("targets")).tobytes())
+    ticks = result.ticks
+    for name in ("time", "measured", "localisation", "targets") + (ticks.diagnostics or ()):  # and what the controller logged
+        h.update(np.ascontiguousarray(ticks.array(name)).tobytes())
     return {"metrics": {k: repr(v) for k, v in result.metrics.items()}, "traces": h.hexdigest(),
             "error": None if result.error is None else str(result.error)}
 
