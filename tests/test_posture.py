@@ -6,7 +6,7 @@ import pytest
 from hylos_sim.control.kinematics import average_plane_normal, centre_of_mass, leg_kinematics
 from hylos_sim.control.posture import (
     TWIST_MODE, com_shift, desired_posture, estimate_normals, force_angle_margin, measure_posture,
-    plane_residual, tilt_matrix, twist_load,
+    normal_forces, plane_residual, tilt_matrix, twist_load,
 )
 
 
@@ -58,6 +58,22 @@ def test_plane_residual_is_the_twist_mode():
     flat = pts.copy()
     flat[:, 2] = 0.1 * flat[:, 0] + 0.05 * flat[:, 1]  # any plane: no twist
     np.testing.assert_allclose(plane_residual(flat, np.tile(average_plane_normal(flat), (4, 1))), 0.0, atol=1e-12)
+
+
+def test_normal_forces_are_the_forces_along_the_normals_clipped_at_zero():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        f = rng.normal(0.0, 100.0, (4, 3))
+        n = rng.normal(size=(4, 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        fn = normal_forces(f, n)
+        want = np.sum(f * n, axis=1)
+        assert fn.shape == (4,)
+        np.testing.assert_allclose(fn, np.maximum(want, 0.0), rtol=1e-14, atol=1e-12)
+        assert np.all(fn[want < -1e-9] == 0.0) and np.all(fn >= 0.0)
+    f = np.array([[0.0, 0.0, np.nan], [0.0, 5.0, -30.0], [0.0, 0.0, 0.0], [3.0, 0.0, 40.0]])
+    fn = normal_forces(f, np.tile([0.0, 0.0, 1.0], (4, 1)))
+    assert np.isnan(fn[0]) and fn[1] == 0.0 and fn[2] == 0.0 and fn[3] == 40.0  # a NaN reading is not hidden
 
 
 def test_twist_load_sign():
