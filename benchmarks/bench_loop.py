@@ -75,9 +75,22 @@ def replay_segments(sim: Simulation, targets) -> None:
         sim.physics()
 
 
-def paired_chunks(sim: Simulation, alone: list | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+def paired_chunks(sim: Simulation, alone: list | None = None,
+                  physics_times: dict[str, list[float]] | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
     """Per chunk of the run: CPU seconds of the closed loop and of bare mj_step replaying its targets
-    from the chunk's start state; and each chunk's (start state, targets)."""
+    from the chunk's start state; and each chunk's (start state, targets). ``physics_times``, when
+    given, gets each tick's physics CPU seconds inside the loop (``"loop"``) and replayed (``"replay"``),
+    tick for tick in the same order."""
+    phase = ["loop"]
+    if physics_times is not None:
+        physics = sim.physics
+
+        def timed_physics():
+            t0 = time.thread_time()
+            physics()
+            physics_times.setdefault(phase[0], []).append(time.thread_time() - t0)
+
+        sim.physics = timed_physics
     m, d = sim.model, sim.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION  # time, state, warm start, ctrl, probe histories
     end = np.empty(mujoco.mj_stateSize(m, spec))
@@ -87,6 +100,7 @@ def paired_chunks(sim: Simulation, alone: list | None = None) -> tuple[np.ndarra
         start = np.empty_like(end)
         mujoco.mj_getState(m, d, start, spec)
         first = sim.tick
+        phase[0] = "loop"
         t0 = time.thread_time()
         for _ in range(CHUNK_TICKS):
             if not sim.step_control():
@@ -95,6 +109,7 @@ def paired_chunks(sim: Simulation, alone: list | None = None) -> tuple[np.ndarra
         targets = sim.ticks.targets[first: sim.tick].copy()
         mujoco.mj_getState(m, d, end, spec)
         mujoco.mj_setState(m, d, start, spec)
+        phase[0] = "replay"
         t0 = time.thread_time()
         replay_segments(sim, targets)
         bare.append(time.thread_time() - t0)
@@ -222,6 +237,14 @@ def main() -> None:
     print(f"  so the controller costs about {rest['controller replayed'] - med:.3f} of bare physics' speed, the sensors "
           f"{rest['controller and sensors replayed'] - rest['controller replayed']:.3f}, the logs and the loop's bookkeeping "
           f"{1 - rest['controller and sensors replayed']:.3f}")
+
+    times: dict[str, list[float]] = {}
+    paired_chunks(Simulation.from_file(sc), physics_times=times)
+    inside, alone_t = np.array(times["loop"]), np.array(times["replay"])
+    print(f"  the physics itself, timed tick by tick in another run: {np.median(inside) * 1e6:.0f} us a tick inside the loop, "
+          f"{np.median(alone_t) * 1e6:.0f} us replayed")
+    print(f"  alone (median of the ticks' difference {np.median(inside - alone_t) * 1e6:+.0f} us): what the caches the rest of the "
+          "loop leaves cost MuJoCo; the rest is Python's")
 
     print("\nthe controller's compute per tick against its budget (one control period), out of the loop:")
     ctrl = sim.controller

@@ -1,0 +1,95 @@
+"""The closed loop of another git revision against this checkout's, tick by tick in one process.
+
+    python benchmarks/bench_ab.py REV [--scenario paper_slopes] [--repeats 3]
+
+A change meant to make the loop cheaper moves it by a few per cent, less than the machine's other
+load moves two runs apart (up to 1.5x here). So both versions run in one process, on the same
+caches and the same load: the revision's ``hylos_sim`` (and its models, terrains and scenarios)
+is extracted with ``git archive`` into a temporary folder under another package name and
+imported beside this checkout's; one Simulation of each runs the scenario, tick after tick in
+alternation (which goes first swapped at every tick), each tick timed on this thread's CPU clock.
+
+Where both compute the same trajectory (a refactoring or a faster path: ``trace_digest.py``
+bit-identical; the script says whether the targets agree), their physics is the same work and a
+tick's difference is the software's: the median over the ticks of (this - REV) is the figure, in
+microseconds a tick and as a share of the tick. Each repeat is a fresh pair of runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hylos_sim import Simulation
+from hylos_sim.scenario import SCENARIO_DIR
+
+REPO = Path(__file__).resolve().parent.parent
+FOLDERS = ("hylos_sim", "models", "terrains", "scenarios")
+
+
+def extract(rev: str, into: Path) -> tuple[str, object]:
+    """The revision's package, imported under a name of its own: (its short hash, the package)."""
+    try:
+        sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", f"{rev}^{{commit}}"], check=True,
+                             capture_output=True, text=True).stdout.strip()
+    except subprocess.CalledProcessError:
+        raise SystemExit(f"bench_ab: {rev!r} is not a revision of {REPO}")
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", sha, *FOLDERS], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    name = f"hylos_sim_{sha}"
+    (into / "hylos_sim").rename(into / name)
+    for f in (into / name).rglob("*.py"):  # its own absolute references (the default controller's class path, ...)
+        f.write_text(re.sub(r"\bhylos_sim\b", name, f.read_text()))
+    sys.path.insert(0, str(into))
+    return sha, importlib.import_module(name)
+
+
+def paired_ticks(a, b) -> tuple[np.ndarray, np.ndarray, bool]:
+    """CPU seconds of each tick of Simulations ``a`` and ``b`` stepped in alternation; whether their
+    targets agree bit for bit."""
+    ta, tb = [], []
+    sims = ((a, ta), (b, tb))
+    for k in range(min(a.n_ticks, b.n_ticks)):
+        for sim, times in (sims if k % 2 == 0 else sims[::-1]):
+            t0 = time.thread_time()
+            sim.step_control()
+            times.append(time.thread_time() - t0)
+    same = np.array_equal(a.ticks.array("targets"), b.ticks.array("targets"))
+    return np.array(ta), np.array(tb), same
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rev", help="the git revision to compare with (a hash, a tag, HEAD~1, ...)")
+    ap.add_argument("--scenario", default="paper_slopes", help="shipped scenario (each version's own file of that name)")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="bench_ab_") as tmp:
+        sha, other = extract(args.rev, Path(tmp))
+        other_dir = importlib.import_module(f"{other.__name__}.data").SCENARIO_DIR
+        mine, theirs = SCENARIO_DIR / f"{args.scenario}.toml", other_dir / f"{args.scenario}.toml"
+        if not mine.is_file() or not theirs.is_file():
+            raise SystemExit(f"bench_ab: no scenario {args.scenario!r} in both versions")
+        print(f"{args.scenario}: this checkout against {sha}, tick by tick in one process ({args.repeats} pairs of runs)")
+        diffs, shares = [], []
+        for _ in range(args.repeats):
+            ta, tb, same = paired_ticks(other.Simulation.from_file(theirs), Simulation.from_file(mine))
+            d = np.median(tb - ta)
+            diffs.append(d)
+            shares.append(d / np.median(ta))
+            print(f"  tick median: {sha} {np.median(ta) * 1e6:.0f} us, this {np.median(tb) * 1e6:.0f} us; "
+                  f"this - {sha}: {d * 1e6:+.1f} us ({shares[-1] * 100:+.2f} % of a tick)"
+                  + ("" if same else "; the targets differ: not the same trajectory, the physics differs too"))
+        print(f"median of the {args.repeats}: {np.median(diffs) * 1e6:+.1f} us a tick ({np.median(shares) * 100:+.2f} %)")
+
+
+if __name__ == "__main__":
+    main()
