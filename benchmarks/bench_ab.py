@@ -74,7 +74,10 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench_ab_") as tmp:
         sha, other = extract(args.rev, Path(tmp))
-        other_dir = importlib.import_module(f"{other.__name__}.data").SCENARIO_DIR
+        try:
+            other_dir = importlib.import_module(f"{other.__name__}.data").SCENARIO_DIR
+        except ImportError:  # before the package's data module (older revisions)
+            other_dir = importlib.import_module(f"{other.__name__}.scenario").SCENARIO_DIR
         mine, theirs = SCENARIO_DIR / f"{args.scenario}.toml", other_dir / f"{args.scenario}.toml"
         if not mine.is_file() or not theirs.is_file():
             raise SystemExit(f"bench_ab: no scenario {args.scenario!r} in both versions")
