@@ -1,11 +1,13 @@
 """Measured and desired posture, contact normals, the twist mode and the force-angle margin."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from hylos_sim.control.kinematics import average_plane_normal, centre_of_mass, leg_kinematics
 from hylos_sim.control.posture import (
-    TWIST_MODE, com_shift, desired_posture, estimate_normals, force_angle_margin, measure_posture,
+    TWIST_MODE, com_shift, desired_posture, estimate_normals, force_angle_margin, force_angle_margins, measure_posture,
     normal_forces, plane_residual, tilt_matrix, twist_load,
 )
 
@@ -102,6 +104,18 @@ def test_force_angle_margin():
     assert force_angle_margin(pts, np.array([0.9, 0, 1.0]), g) > 0
     assert force_angle_margin(pts, np.array([1.1, 0, 1.0]), g) < 0  # COM past the edge: tips over
     assert force_angle_margin(pts[::-1], np.array([0, 0, 1.0]), g) == pytest.approx(np.pi / 4 * np.sqrt(2))
+
+
+def test_force_angle_margins_of_coincident_contacts_are_zero_without_warnings():
+    """A log never sampled holds zeros: four contacts at one point have no tipover axis."""
+    g = np.array([0.0, 0.0, -1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning (0 / 0) fails the test
+        m = force_angle_margins(np.zeros((2, 4, 3)), np.zeros((2, 3)), g)
+        assert m.shape == (2, 4) and np.all(m == 0.0)
+        pts = np.array([[1, 1, 0], [1, 1, 0], [-1, -1, 0], [1, -1, 0.0]])  # two at one point, a triangle left
+        m = force_angle_margins(pts, np.array([0.5, -0.2, 1.0]), g)
+    assert np.isfinite(m).all() and np.count_nonzero(m == 0.0) == 1 and np.all(m[m != 0.0] > 0)
 
 
 def test_stability_rule_picks_the_shift_with_the_largest_margin(params):

@@ -159,7 +159,8 @@ def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) 
     the perpendicular from the COM to the axis and f_i the part of the force normal to the axis;
     theta_i is the angle from l_i to f_i about a_i, positive while f_i points inside the polygon,
     and beta_i = theta_i |l_i| |f_i|. Negative: the robot tips over about that axis. Returns
-    (..., k), edge i running from the i-th to the next contact in counter-clockwise order.
+    (..., k), edge i running from the i-th to the next contact in counter-clockwise order; 0 about
+    an edge of no length (two contacts at one point) and where l or f vanishes.
     """
     pts = np.asarray(points, float)
     com = np.asarray(com, float)
@@ -167,12 +168,13 @@ def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) 
     order = np.argsort(np.arctan2(pts[..., 1] - centre[..., 1], pts[..., 0] - centre[..., 0]), axis=-1)
     p = np.take_along_axis(pts, order[..., None], axis=-2)
     a = np.roll(p, -1, axis=-2) - p
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    length = np.linalg.norm(a, axis=-1, keepdims=True)
+    a = np.divide(a, length, out=np.zeros_like(a), where=length > 1e-12)  # two contacts at one point: no axis
     l = p - com[..., None, :]
     l = l - np.sum(l * a, axis=-1, keepdims=True) * a
     f = force - np.sum(force * a, axis=-1, keepdims=True) * a
     ln, fn = np.linalg.norm(l, axis=-1), np.linalg.norm(f, axis=-1)
-    ok = (ln > 1e-9) & (fn > 1e-9)
+    ok = (ln > 1e-9) & (fn > 1e-9) & (length[..., 0] > 1e-12)
     cos = np.sum(f * l, axis=-1) / np.where(ok, ln * fn, 1.0)
     theta = np.arccos(np.clip(cos, -1.0, 1.0))
     theta = np.where(np.sum(cross(l, f) * a, axis=-1) < 0, -theta, theta)
