@@ -39,7 +39,7 @@ def bare_rate(sim: Simulation, steps: int) -> float:
     n = sim.scenario.run.steps_per_control
     t0 = time.perf_counter()
     for _ in range(steps // n):
-        mujoco.mj_step(m, d, nstep=n)
+        mujoco.mj_step(m, d, n)
     return (steps // n) * n / (time.perf_counter() - t0)
 
 
@@ -61,9 +61,9 @@ def replay_alone(sim: Simulation, bare_m, start_d, targets) -> float:
     t0 = time.thread_time()
     for tg in targets:
         if before:
-            mujoco.mj_step(bare_m, d, nstep=before)
+            mujoco.mj_step(bare_m, d, before)
         d.ctrl[sim.idx.ctrl] = tg
-        mujoco.mj_step(bare_m, d, nstep=after)
+        mujoco.mj_step(bare_m, d, after)
     return time.thread_time() - t0
 
 
@@ -140,7 +140,7 @@ def driving_against_parked(sim: Simulation, chunks) -> tuple[float, float, float
                 if drive:
                     d.ctrl[sim.idx.ctrl] = tg
                 for _ in range(10):  # in tenths, to count the solver's iterations
-                    mujoco.mj_step(m, d, nstep=n // 10)
+                    mujoco.mj_step(m, d, n // 10)
                     it += d.solver_niter[0]
             cost[drive] = time.thread_time() - t0
             iters[drive].append(it / (10 * len(targets)))

@@ -77,7 +77,7 @@ def replay(args: tuple[list[int], bool]) -> float:
                     d.ctrl[ctrl] = tg
                 m.opt.disableflags = flags if on else flags | SENSORS_OFF
                 if n:
-                    mujoco.mj_step(m, d, nstep=n)
+                    mujoco.mj_step(m, d, n)
         m.opt.disableflags = flags
     return time.perf_counter() - t0
 
