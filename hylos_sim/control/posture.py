@@ -95,12 +95,12 @@ TWIST_MODE = np.array([1.0, -1.0, -1.0, 1.0]) / 2.0  # fl, fr, rl, rr: the diago
 
 
 def normal_forces(forces: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """The wheels' normal forces (4,), N, from their 3-axis forces in R (k, 3), clipped at 0.
+    """The wheels' normal forces (k,), N, from their 3-axis forces (k, 3) in R, clipped at 0.
 
-    In floats: ``np.einsum`` sets up its machinery at every call, about 7 us on warm caches, more
-    than the rest of the wheels' force handling a tick. Each f . n is summed (f_x n_x + f_z n_z)
-    + f_y n_y, the order in which numpy's einsum (its two-lane loop) summed it when this was
-    computed with it, so that the forces are bit for bit those of the recorded results.
+    In floats: ``np.einsum`` sets up its machinery at every call, 1.4 us repeated but 16-64 us as
+    the tick's one use of it after the physics (``benchmarks/bench_cold.py``). Each f . n is summed
+    (f_x n_x + f_z n_z) + f_y n_y, the order in which numpy's einsum (its two-lane loop) summed it
+    when this was computed with it, so that the forces are bit for bit those of the recorded results.
     """
     out = []
     for (fx, fy, fz), (nx, ny, nz) in zip(np.asarray(forces, float).tolist(), np.asarray(normals, float).tolist()):
