@@ -2,7 +2,7 @@
 
 Prints ratios measured in this one run (the machine is shared: compare within a run, not across).
 
-    python benchmarks/bench_loop.py [--seconds 20] [--scenario paper_slopes]
+    python benchmarks/bench_loop.py [--seconds 20] [--scenario paper_slopes] [--repeats 1]
 
 The closed loop (sensors, controller, ground-truth log; no recording) is compared with bare
 ``mj_step`` doing the same physics: the run is cut into 1 s chunks; each chunk runs the loop,
@@ -193,6 +193,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per terrain in the physics table")
     ap.add_argument("--scenario", default="paper_slopes", help="scenario of the closed-loop comparison (whole run)")
+    ap.add_argument("--repeats", type=int, default=1, help="runs of the closed-loop comparison (the first shown in full): "
+                    "the machine's load moves a run's figure by a few hundredths")
     args = ap.parse_args()
     base = SCENARIO_DIR / "flat_line.toml"
     print(f"bare mj_step per terrain (physics_dt 1 ms, {args.seconds:g} s simulated, robot driving the path):")
@@ -225,6 +227,19 @@ def main() -> None:
     print(f"  summed over the run: {np.sum(alone) / loop.sum():.3f} against the robot alone (this one moves with the machine's other load)")
     print(f"  per tick, median: physics {np.median(bare) / CHUNK_TICKS * 1e6:.0f} us, the rest of the loop "
           f"{np.median(loop - bare) / CHUNK_TICKS * 1e6:.0f} us; closed loop {duration / loop.sum():.1f}x real time")
+    if args.repeats > 1:
+        figures = [(amed, np.median(bare) / CHUNK_TICKS, np.median(loop - bare) / CHUNK_TICKS)]
+        for _ in range(args.repeats - 1):
+            more: list[float] = []
+            r_loop, r_bare, _ = paired_chunks(Simulation.from_file(sc), more)
+            figures.append((float(np.median(np.array(more) / r_loop)), np.median(r_bare) / CHUNK_TICKS,
+                            np.median(r_loop - r_bare) / CHUNK_TICKS))
+        print(f"  {args.repeats} runs of the comparison, each a fresh simulation (ratio against the robot alone; per tick "
+              "physics, the rest):")
+        for k, (r, ph, rest) in enumerate(figures):
+            print(f"    run {k}: {r:.3f}  ({ph * 1e6:.0f} us, {rest * 1e6:.0f} us)")
+        rs = np.array([f[0] for f in figures])
+        print(f"  over the {args.repeats} runs: median {np.median(rs):.3f}, worst {rs.min():.3f}, best {rs.max():.3f} (target 0.9)")
     # for scale: bare mj_step with constant (zero) targets is a different run, a robot that stops
     parked, it_drive, it_parked = driving_against_parked(sim, chunks)
     print("\nbare mj_step with constant targets instead: the same chunks from the same states with zero targets")
