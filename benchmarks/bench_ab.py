@@ -36,20 +36,31 @@ FOLDERS = ("hylos_sim", "models", "terrains", "scenarios")
 
 
 def extract(rev: str, into: Path) -> tuple[str, object]:
-    """The revision's package, imported under a name of its own: (its short hash, the package)."""
+    """The revision's package, imported under a name of its own: (its short hash, the package).
+
+    Its ``.py`` files have ``hylos_sim`` renamed (its own absolute references: the default
+    controller's class path, ...); string constants that name the package move with it, which
+    changes nothing a run computes."""
     try:
         sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", f"{rev}^{{commit}}"], check=True,
                              capture_output=True, text=True).stdout.strip()
-    except subprocess.CalledProcessError:
+    except (OSError, subprocess.CalledProcessError):
         raise SystemExit(f"bench_ab: {rev!r} is not a revision of {REPO}")
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", sha, *FOLDERS], check=True, capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    try:
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", sha, *FOLDERS], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True, capture_output=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = exc.stderr.decode(errors="replace").strip().splitlines()[-1:] if getattr(exc, "stderr", None) else [str(exc)]
+        raise SystemExit(f"bench_ab: could not extract {', '.join(FOLDERS)} of {sha}: {' '.join(detail)}")
     name = f"hylos_sim_{sha}"
     (into / "hylos_sim").rename(into / name)
-    for f in (into / name).rglob("*.py"):  # its own absolute references (the default controller's class path, ...)
+    for f in (into / name).rglob("*.py"):
         f.write_text(re.sub(r"\bhylos_sim\b", name, f.read_text()))
     sys.path.insert(0, str(into))
-    return sha, importlib.import_module(name)
+    try:
+        return sha, importlib.import_module(name)
+    except Exception as exc:  # noqa: BLE001 (an old revision that does not import here: say so in a line)
+        raise SystemExit(f"bench_ab: {sha}'s package does not import: {type(exc).__name__}: {exc}")
 
 
 def paired_ticks(a, b) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -72,11 +83,19 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper_slopes", help="shipped scenario (each version's own file of that name)")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
+    if args.repeats < 1:
+        raise SystemExit(f"bench_ab: --repeats must be at least 1 (got {args.repeats})")
+    mine_pkg = Path(sys.modules["hylos_sim"].__file__).resolve().parent
+    if mine_pkg != REPO / "hylos_sim":  # "this checkout" is the package that imports
+        raise SystemExit(f"bench_ab: hylos_sim imports from {mine_pkg}, not from this checkout ({REPO}): run it "
+                         f"with this checkout first on the path (PYTHONPATH={REPO})")
     with tempfile.TemporaryDirectory(prefix="bench_ab_") as tmp:
         sha, other = extract(args.rev, Path(tmp))
         try:
             other_dir = importlib.import_module(f"{other.__name__}.data").SCENARIO_DIR
-        except ImportError:  # before the package's data module (older revisions)
+        except ModuleNotFoundError as exc:  # before the package's data module (older revisions)
+            if exc.name != f"{other.__name__}.data":
+                raise
             other_dir = importlib.import_module(f"{other.__name__}.scenario").SCENARIO_DIR
         mine, theirs = SCENARIO_DIR / f"{args.scenario}.toml", other_dir / f"{args.scenario}.toml"
         if not mine.is_file() or not theirs.is_file():

@@ -24,10 +24,11 @@ from hylos_sim.scenario import SCENARIO_DIR
 
 
 def calls() -> dict:
+    """Name -> a call without arguments, on arrays of the loop's shapes (random values)."""
     rng = np.random.default_rng(0)
     basis, fk = rng.random((4, 1, 5)), rng.random((4, 5, 60))
     dv, R = rng.random((11, 3)), rng.random((11, 3, 3))
-    w, f, F, M, t, fn = rng.random(11), rng.random((11, 3)), rng.random((4, 3)), rng.random((3, 3)), rng.random(4), rng.random(4)
+    F, M, t, fn = rng.random((4, 3)), rng.random((3, 3)), rng.random(4), rng.random(4)
     x, y = rng.random((4, 3)), rng.random((4, 3))
     h, idx = rng.random(2410), rng.integers(0, 2410, 1550)
     rows = [(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)] * 4
@@ -59,7 +60,7 @@ def main() -> None:
     cold = {k: [] for k in ops}
     for _ in range(args.repeats):
         for name, op in ops.items():  # each after the physics of a tick
-            mujoco.mj_step(m, d, nstep=100)
+            mujoco.mj_step(m, d, 100)
             t0 = time.perf_counter()
             op()
             cold[name].append(time.perf_counter() - t0)

@@ -121,6 +121,13 @@ def paired_chunks(sim: Simulation, alone: list | None = None,
     return np.array(loop), np.array(bare), chunks
 
 
+def per_run(loop: np.ndarray, bare: np.ndarray, alone: list[float]) -> tuple[float, float, float]:
+    """A run's figures from :func:`paired_chunks`: the median over its chunks of the robot alone's
+    physics over the loop, and per tick the physics and the rest of the loop (s, medians)."""
+    return (float(np.median(np.array(alone) / loop)), float(np.median(bare)) / CHUNK_TICKS,
+            float(np.median(loop - bare)) / CHUNK_TICKS)
+
+
 def driving_against_parked(sim: Simulation, chunks) -> tuple[float, float, float]:
     """Median over the chunks of the physics' CPU time with zero targets (the robot brakes and stands)
     over its time replaying the loop's targets, each pair from the chunk's start state; and the
@@ -196,6 +203,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1, help="runs of the closed-loop comparison (the first shown in full): "
                     "the machine's load moves a run's figure by a few hundredths")
     args = ap.parse_args()
+    if args.repeats < 1:
+        raise SystemExit(f"bench_loop: --repeats must be at least 1 (got {args.repeats})")
     base = SCENARIO_DIR / "flat_line.toml"
     print(f"bare mj_step per terrain (physics_dt 1 ms, {args.seconds:g} s simulated, robot driving the path):")
     print(f"  {'terrain':<15} {'cells':>8} {'steps/s':>9} {'x real time':>12}")
@@ -225,15 +234,13 @@ def main() -> None:
     print(f"  share alone: {med:.3f} (quartiles {q1:.3f}-{q3:.3f}); the project's physics costs "
           f"{np.median(np.array(alone) / bare):.3f} of the robot alone's")
     print(f"  summed over the run: {np.sum(alone) / loop.sum():.3f} against the robot alone (this one moves with the machine's other load)")
-    print(f"  per tick, median: physics {np.median(bare) / CHUNK_TICKS * 1e6:.0f} us, the rest of the loop "
-          f"{np.median(loop - bare) / CHUNK_TICKS * 1e6:.0f} us; closed loop {duration / loop.sum():.1f}x real time")
+    figures = [per_run(loop, bare, alone)]
+    print(f"  per tick, median: physics {figures[0][1] * 1e6:.0f} us, the rest of the loop "
+          f"{figures[0][2] * 1e6:.0f} us; closed loop {duration / loop.sum():.1f}x real time")
     if args.repeats > 1:
-        figures = [(amed, np.median(bare) / CHUNK_TICKS, np.median(loop - bare) / CHUNK_TICKS)]
         for _ in range(args.repeats - 1):
             more: list[float] = []
-            r_loop, r_bare, _ = paired_chunks(Simulation.from_file(sc), more)
-            figures.append((float(np.median(np.array(more) / r_loop)), np.median(r_bare) / CHUNK_TICKS,
-                            np.median(r_loop - r_bare) / CHUNK_TICKS))
+            figures.append(per_run(*paired_chunks(Simulation.from_file(sc), more)[:2], more))
         print(f"  {args.repeats} runs of the comparison, each a fresh simulation (ratio against the robot alone; per tick "
               "physics, the rest):")
         for k, (r, ph, rest) in enumerate(figures):

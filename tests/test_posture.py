@@ -76,6 +76,23 @@ def test_normal_forces_are_the_forces_along_the_normals_clipped_at_zero():
     f = np.array([[0.0, 0.0, np.nan], [0.0, 5.0, -30.0], [0.0, 0.0, 0.0], [3.0, 0.0, 40.0]])
     fn = normal_forces(f, np.tile([0.0, 0.0, 1.0], (4, 1)))
     assert np.isnan(fn[0]) and fn[1] == 0.0 and fn[2] == 0.0 and fn[3] == 40.0  # a NaN reading is not hidden
+    for f, n in ((np.zeros((4, 3)), np.zeros((3, 3))), (np.zeros((1, 3)), np.zeros((4, 3))), (np.zeros(3), np.zeros(3))):
+        with pytest.raises(ValueError, match="must both be"):
+            normal_forces(f, n)
+
+
+def test_normal_forces_are_bit_for_bit_those_of_the_einsum_they_replaced():
+    """The recorded results (docs, scenario bounds) were computed with np.maximum(np.einsum(...), 0):
+    the float sum follows einsum's order, so they stay reproducible. With the pinned numpy
+    (constraints.txt) einsum pairs x with z; a numpy that sums otherwise fails here, and the recorded
+    figures then move in the last bit (scripts/trace_digest.py shows where)."""
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        k = int(rng.integers(1, 9))
+        f = rng.normal(0.0, 100.0, (k, 3)) * rng.choice([1e-3, 1.0, 1e3])
+        n = rng.normal(size=(k, 3))
+        want = np.maximum(np.einsum("li,li->l", f, n), 0.0)
+        assert normal_forces(f, n).tobytes() == want.tobytes()
 
 
 def test_twist_load_sign():

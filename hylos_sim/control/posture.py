@@ -97,13 +97,18 @@ TWIST_MODE = np.array([1.0, -1.0, -1.0, 1.0]) / 2.0  # fl, fr, rl, rr: the diago
 def normal_forces(forces: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """The wheels' normal forces (k,), N, from their 3-axis forces (k, 3) in R, clipped at 0.
 
-    In floats: ``np.einsum`` sets up its machinery at every call, 1.4 us repeated but 16-64 us as
-    the tick's one use of it after the physics (``benchmarks/bench_cold.py``). Each f . n is summed
-    (f_x n_x + f_z n_z) + f_y n_y, the order in which numpy's einsum (its two-lane loop) summed it
-    when this was computed with it, so that the forces are bit for bit those of the recorded results.
+    In floats: ``np.einsum`` sets up its machinery at every call, 1.4 us repeated but about 64 us
+    as the default scenario's one einsum a tick, on the caches the physics leaves
+    (``benchmarks/bench_cold.py``). Each f . n is summed (f_x n_x + f_z n_z) + f_y n_y, the order
+    in which numpy's einsum (its two-lane loop) summed the contiguous (k, 3) arrays the controller
+    passes when this was computed with it, so that the forces are bit for bit those of the recorded
+    results (``tests/test_posture.py`` holds it against einsum).
     """
+    f, n = np.asarray(forces, float), np.asarray(normals, float)
+    if f.ndim != 2 or f.shape[1] != 3 or f.shape != n.shape:
+        raise ValueError(f"normal_forces: forces {f.shape} and normals {n.shape} must both be (k, 3)")
     out = []
-    for (fx, fy, fz), (nx, ny, nz) in zip(np.asarray(forces, float).tolist(), np.asarray(normals, float).tolist()):
+    for (fx, fy, fz), (nx, ny, nz) in zip(f.tolist(), n.tolist()):
         fn = (fx * nx + fz * nz) + fy * ny
         out.append(0.0 if fn <= 0.0 else fn)  # a NaN stays NaN
     return np.array(out)
@@ -169,12 +174,12 @@ def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) 
     p = np.take_along_axis(pts, order[..., None], axis=-2)
     a = np.roll(p, -1, axis=-2) - p
     length = np.linalg.norm(a, axis=-1, keepdims=True)
-    a = np.divide(a, length, out=np.zeros_like(a), where=length > 1e-12)  # two contacts at one point: no axis
+    a = np.divide(a, length, out=np.zeros_like(a), where=length > 0.0)  # two contacts at one point: no axis
     l = p - com[..., None, :]
     l = l - np.sum(l * a, axis=-1, keepdims=True) * a
     f = force - np.sum(force * a, axis=-1, keepdims=True) * a
     ln, fn = np.linalg.norm(l, axis=-1), np.linalg.norm(f, axis=-1)
-    ok = (ln > 1e-9) & (fn > 1e-9) & (length[..., 0] > 1e-12)
+    ok = (ln > 1e-9) & (fn > 1e-9) & (length[..., 0] > 0.0)
     cos = np.sum(f * l, axis=-1) / np.where(ok, ln * fn, 1.0)
     theta = np.arccos(np.clip(cos, -1.0, 1.0))
     theta = np.where(np.sum(cross(l, f) * a, axis=-1) < 0, -theta, theta)
