@@ -91,12 +91,7 @@ def main() -> None:
                          f"with this checkout first on the path (PYTHONPATH={REPO})")
     with tempfile.TemporaryDirectory(prefix="bench_ab_") as tmp:
         sha, other = extract(args.rev, Path(tmp))
-        try:
-            other_dir = importlib.import_module(f"{other.__name__}.data").SCENARIO_DIR
-        except ModuleNotFoundError as exc:  # before the package's data module (older revisions)
-            if exc.name != f"{other.__name__}.data":
-                raise
-            other_dir = importlib.import_module(f"{other.__name__}.scenario").SCENARIO_DIR
+        other_dir = importlib.import_module(f"{other.__name__}.scenario").SCENARIO_DIR  # as this one's, in every revision
         mine, theirs = SCENARIO_DIR / f"{args.scenario}.toml", other_dir / f"{args.scenario}.toml"
         if not mine.is_file() or not theirs.is_file():
             raise SystemExit(f"bench_ab: no scenario {args.scenario!r} in both versions")

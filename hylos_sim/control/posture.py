@@ -174,12 +174,13 @@ def force_angle_margins(points: np.ndarray, com: np.ndarray, force: np.ndarray) 
     p = np.take_along_axis(pts, order[..., None], axis=-2)
     a = np.roll(p, -1, axis=-2) - p
     length = np.linalg.norm(a, axis=-1, keepdims=True)
-    a = np.divide(a, length, out=np.zeros_like(a), where=length > 0.0)  # two contacts at one point: no axis
+    edge = length > 0.0  # two contacts at one point: no axis
+    a = np.divide(a, length, out=np.zeros_like(a), where=edge)
     l = p - com[..., None, :]
     l = l - np.sum(l * a, axis=-1, keepdims=True) * a
     f = force - np.sum(force * a, axis=-1, keepdims=True) * a
     ln, fn = np.linalg.norm(l, axis=-1), np.linalg.norm(f, axis=-1)
-    ok = (ln > 1e-9) & (fn > 1e-9) & (length[..., 0] > 0.0)
+    ok = (ln > 1e-9) & (fn > 1e-9) & edge[..., 0]
     cos = np.sum(f * l, axis=-1) / np.where(ok, ln * fn, 1.0)
     theta = np.arccos(np.clip(cos, -1.0, 1.0))
     theta = np.where(np.sum(cross(l, f) * a, axis=-1) < 0, -theta, theta)
