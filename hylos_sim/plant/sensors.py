@@ -122,6 +122,20 @@ class Imu:
         return wm, fm
 
 
+class _SampleBuffers:
+    """:meth:`Inclinometer._samples`' buffers for one length and layout of its inputs, and the views
+    of them it reads and writes, made once: the velocities ``v`` (k + 2, 3), orientations ``R``
+    (k + 1, 3, 3) and velocity differences ``dv`` (k + 1, 3)."""
+
+    __slots__ = ("v", "R", "dv", "v_mid", "v_last", "v_head", "v_tail", "R_head", "R_last", "dv_rows")
+
+    def __init__(self, v: np.ndarray, R: np.ndarray, dv: np.ndarray):
+        self.v, self.R, self.dv = v, R, dv
+        self.v_mid, self.v_last, self.v_head, self.v_tail = v[1:-1], v[-1], v[:-1], v[1:]
+        self.R_head, self.R_last = R[:-1], R[-1]
+        self.dv_rows = dv[:, None, :]
+
+
 class Inclinometer:
     """Roll and pitch: from the accelerometer at the ``imu`` site, or gyro-aided, or the truth.
 
@@ -158,7 +172,7 @@ class Inclinometer:
         self._pending: tuple | None = None
         self._g = np.array([0.0, 0.0, GRAVITY])
         self._weights: dict[int, tuple[np.ndarray, float]] = {}  # filter weights and keep**k per number of samples
-        self._work: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # _samples' buffers by their inputs
+        self._work: dict[tuple, _SampleBuffers] = {}  # _samples' buffers by their inputs
         self._inv_dt = 1.0 / sample_dt
         self._still = cfg.noise_deg == 0 and not np.any(cfg.bias_deg)  # no noise or bias to add
         self._bias, self._noise = [math.radians(b) for b in cfg.bias_deg], math.radians(cfg.noise_deg)
@@ -168,7 +182,8 @@ class Inclinometer:
         # joint's linear velocity (world frame) is the site's, its angular velocity (body frame) the site's
         self._views = DataViews(lambda d, idx: (d.qvel[idx.root_qvel: idx.root_qvel + 3],
                                                 d.qvel[idx.root_qvel + 3: idx.root_qvel + 6],
-                                                d.site_xmat[idx.imu_site].reshape(1, 3, 3)))
+                                                d.site_xmat[idx.imu_site].reshape(1, 3, 3),
+                                                d.site_xmat[idx.imu_site].reshape(3, 3)))
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
         """The samples since the last read, oldest first: the imu site's velocity (k, 3), world
@@ -212,9 +227,10 @@ class Inclinometer:
         """True specific force (k, 3) and angular velocity (k, 3) in R of the samples since the last
         read and of this one (at the first read: this one only, at rest: f = R^T g); the angular
         velocity None after the first read when there is no IMU to read it."""
-        v_now, w_now, R_now = self._views.get(d, idx)
+        v_now, w_now, R_now, R_now33 = self._views.get(d, idx)
         if self._v_prev is None:
-            f, w = (R_now[0].T @ self._g)[None], w_now[None].copy()
+            f, w = (R_now33.T @ self._g)[None], w_now[None].copy()
+            self._v_prev = v_now.copy()  # MjData's memory changes as MuJoCo steps
         else:
             v, R, w = self._pending or (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
             # the velocities v_prev, v..., v_now (k + 2, 3), the orientations R..., R_now (k + 1, 3, 3)
@@ -225,28 +241,26 @@ class Inclinometer:
             # layout (on the probes' transposed axes, numpy's own loop rather than BLAS), so the
             # readings are bit for bit those of concatenating at every read.
             key = (len(v), v.strides, R.strides)
-            work = self._work.get(key)
-            if work is None:
+            buf = self._work.get(key)
+            if buf is None:
                 vs = np.concatenate([self._v_prev[None], v, v_now[None]])
-                Rs = np.concatenate([R, R_now])
-                dv = (vs[1:] - vs[:-1]) * self._inv_dt + self._g
-                self._work[key] = (vs, Rs, dv)
+                buf = self._work[key] = _SampleBuffers(vs, np.concatenate([R, R_now]), (vs[1:] - vs[:-1]) * self._inv_dt + self._g)
             else:
-                vs, Rs, dv = work
-                vs[0], vs[1:-1], vs[-1] = self._v_prev, v, v_now
-                Rs[:-1], Rs[-1] = R, R_now[0]
-                np.subtract(vs[1:], vs[:-1], out=dv)
-                dv *= self._inv_dt
-                dv += self._g
-            f = (dv[:, None, :] @ Rs)[:, 0]  # R^T (a - g): the specific force in the site frame
+                buf.v[0] = self._v_prev  # first: v_prev may be this buffer's last row
+                buf.v_mid[...], buf.v_last[...] = v, v_now
+                buf.R_head[...], buf.R_last[...] = R, R_now33
+                np.subtract(buf.v_tail, buf.v_head, out=buf.dv)
+                buf.dv *= self._inv_dt
+                buf.dv += self._g
+            f = (buf.dv_rows @ buf.R)[:, 0]  # R^T (a - g): the specific force in the site frame
             if self.imu is None:  # the gyro samples are the IMU's only
                 w = None
             else:
                 if w is None:
                     w = np.full((len(R), 3), np.nan)  # fed without gyro samples
                 w = np.concatenate([w, w_now[None]])
+            self._v_prev = buf.v_last  # the next read copies it out before refilling the buffer
         self._pending = None
-        self._v_prev = v_now.copy()
         return f, w
 
     def read(self, d: mujoco.MjData, idx: Indices) -> tuple[float, float]:
