@@ -99,14 +99,15 @@ def paired_chunks(sim: Simulation, alone: list | None = None,
     while sim.tick < sim.n_ticks:
         start = np.empty_like(end)
         mujoco.mj_getState(m, d, start, spec)
-        first = sim.tick
         phase[0] = "loop"
+        got = []
         t0 = time.thread_time()
         for _ in range(CHUNK_TICKS):
             if not sim.step_control():
                 break
+            got.append(sim.targets)  # not from the tick log: reading it would lay its rows out outside the timing
         loop.append(time.thread_time() - t0)
-        targets = sim.ticks.targets[first: sim.tick].copy()
+        targets = np.array(got)
         mujoco.mj_getState(m, d, end, spec)
         mujoco.mj_setState(m, d, start, spec)
         phase[0] = "replay"
