@@ -12,7 +12,9 @@ alternation (which goes first swapped at every tick), each tick timed on this th
 Where both compute the same trajectory (a refactoring or a faster path: ``trace_digest.py``
 bit-identical; the script says whether the targets agree), their physics is the same work and a
 tick's difference is the software's: the median over the ticks of (this - REV) is the figure, in
-microseconds a tick and as a share of the tick. Each repeat is a fresh pair of runs.
+microseconds a tick and as a share of the tick. A tick's median leaves out work done once every
+few ticks (the logs lay out a batch of rows every 32 ticks); the median of the mean differences
+counts it, with more of the machine's noise. Each repeat is a fresh pair of runs.
 """
 
 from __future__ import annotations
@@ -96,16 +98,18 @@ def main() -> None:
         if not mine.is_file() or not theirs.is_file():
             raise SystemExit(f"bench_ab: no scenario {args.scenario!r} in both versions")
         print(f"{args.scenario}: this checkout against {sha}, tick by tick in one process ({args.repeats} pairs of runs)")
-        diffs, shares = [], []
+        diffs, shares, means = [], [], []
         for _ in range(args.repeats):
             ta, tb, same = paired_ticks(other.Simulation.from_file(theirs), Simulation.from_file(mine))
             d = np.median(tb - ta)
             diffs.append(d)
             shares.append(d / np.median(ta))
+            means.append(np.mean(tb - ta))
             print(f"  tick median: {sha} {np.median(ta) * 1e6:.0f} us, this {np.median(tb) * 1e6:.0f} us; "
-                  f"this - {sha}: {d * 1e6:+.1f} us ({shares[-1] * 100:+.2f} % of a tick)"
+                  f"this - {sha}: {d * 1e6:+.1f} us ({shares[-1] * 100:+.2f} % of a tick), mean {means[-1] * 1e6:+.1f} us"
                   + ("" if same else "; the targets differ: not the same trajectory, the physics differs too"))
-        print(f"median of the {args.repeats}: {np.median(diffs) * 1e6:+.1f} us a tick ({np.median(shares) * 100:+.2f} %)")
+        print(f"median of the {args.repeats}: {np.median(diffs) * 1e6:+.1f} us a tick ({np.median(shares) * 100:+.2f} %); "
+              f"of the means {np.median(means) * 1e6:+.1f} us (the mean counts the work done every few ticks, the logs' batches)")
 
 
 if __name__ == "__main__":

@@ -106,33 +106,54 @@ def test_a_contact_without_force_is_not_a_contact():
 
 
 @pytest.mark.parametrize("plant", [{}, {"plant.suspension_stiffness": 0.0}])
-def test_truth_layout_copies_each_probe_column_to_its_field(plant):
-    """The batch layout (merged qpos / qvel gathers, slices, the legs' block as views) puts each probe's
-    components where a gather by its columns would, with and without the suspension slides."""
+def test_truth_fields_hold_each_probe_component_where_it_belongs(plant):
+    """The log's rows, gathered in its own column order, put each probe's components in their field:
+    the same numbers a reader in the probes' own order reads from the same history, with and
+    without the suspension slides; the fields are views of the rows."""
     from hylos_sim.control.kinematics import JOINTS
     from hylos_sim.plant.sampling import ProbeReader
-    from hylos_sim.sim.truth import TruthLog
 
     sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", plant)
-    m, idx = sim.model, sim.idx
-    reader = ProbeReader(m)
+    for _ in range(3):
+        sim.step_control()
+    m, idx, log = sim.model, sim.idx, sim.truth
+    reader = ProbeReader(m)  # the probe order
     c = reader.columns
-    log = TruthLog(m, idx, 40, reader)
-    raw = np.random.default_rng(0).standard_normal((30, max(s.stop for s in c.values())))
-    log._layout.fill(log._arrays, raw, 5, 35)
-    rows = slice(5, 35)
+    times, raw = reader.read(sim.data)  # the last tick's samples, as the log's last rows hold them
+    rows = slice(log.n - len(times), log.n)
+    assert np.array_equal(log.time[rows], times)
     r, v = idx.root_qpos, idx.root_qvel
     assert np.array_equal(log.qpos[rows, r:r + 3], raw[:, c["platform_pos"]])
     assert np.array_equal(log.qpos[rows, r + 3:r + 7], raw[:, c["platform_quat"]])
     assert np.array_equal(log.qvel[rows, v:v + 6], raw[:, np.r_[c["platform_vel"], c["platform_gyro"]]])
     names = [f"{leg}_{j}" for leg in LEGS for j in JOINTS]
     for part, field, where in (("pos", "qpos", idx.qpos), ("vel", "qvel", idx.qvel), ("force", "act_force", slice(None))):
-        assert np.array_equal(log._arrays[field][rows][:, where], raw[:, [c[f"{n}_{part}"].start for n in names]])
+        assert np.array_equal(getattr(log, field)[rows][:, where], raw[:, [c[f"{n}_{part}"].start for n in names]])
     for k, leg in enumerate(LEGS):
         for field in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact"):
-            assert np.array_equal(log._arrays[field][rows, k], raw[:, c[f"{leg}_{field}"]])
+            assert np.array_equal(getattr(log, field)[rows, k], raw[:, c[f"{leg}_{field}"]])
     if len(idx.susp_qpos):
         assert np.array_equal(log.qpos[rows][:, idx.susp_qpos], raw[:, [c[f"{leg}_susp_pos"].start for leg in LEGS]])
         assert np.array_equal(log.qvel[rows][:, idx.susp_qvel], raw[:, [c[f"{leg}_susp_vel"].start for leg in LEGS]])
     assert np.array_equal(log.xmat[rows], reader.orientation(raw))
     assert np.array_equal(log.com[rows], raw[:, c["com"]])
+    assert all(np.may_share_memory(getattr(log, f), log.time) for f in log.FIELDS)  # views of one array of rows
+
+
+def test_truth_rows_grow_keeping_what_was_written():
+    """Rows asked for beyond the capacity grow the log (doubling); the rows written and the fields'
+    views carry over."""
+    from hylos_sim.sim.truth import TruthLog
+
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 0.2})
+    log = TruthLog(sim.model, sim.idx, 3)
+    rows = log.rows(3)
+    rows[:] = np.arange(rows.size).reshape(rows.shape)
+    log.commit(3)
+    before = log.qpos[:3].copy(), log.time[:3].copy()
+    more = log.rows(20)
+    assert log.capacity >= 23 and more.shape == (20, rows.shape[1]) and more.flags.c_contiguous
+    assert np.array_equal(log.qpos[:3], before[0]) and np.array_equal(log.time[:3], before[1])
+    more[0, 0] = 7.5
+    log.commit(1)
+    assert log.time[3] == 7.5 and len(log) == 4

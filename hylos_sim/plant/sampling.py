@@ -5,7 +5,7 @@ Ground truth and the inclinometer's accelerometer input are wanted at ``run.samp
 Python cost more than the controller; instead the model carries *probe* sensors with a history
 (MuJoCo >= 3.5: ``interval`` = the sample period, ``nsample`` = samples per control tick), so one
 ``mj_step(nstep=...)`` per tick samples them on the sample grid and the tick's samples are read
-back in one gather.
+back in two gathers (the rows, straight into the ground-truth log; the platform's orientations).
 
 A probe computed in the step that starts at time t reads the state at t, so the samples of the
 tick [t0, t0 + T) are at t0, t0 + dt_s, ..., t0 + T - dt_s: the first is the state the
@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from ..control.kinematics import JOINTS, LEGS
-from .views import DataViews
+from .views import DataViews, as_slice
 
 PREFIX = "probe_"
 SUSPENSION = "fl_susp"  # one of the legs' suspension slides (models/hylos.xml)
@@ -114,15 +114,30 @@ def tick_segments(steps: int, latency: int, sample_steps: int) -> tuple[tuple[in
     return tuple(out)
 
 
-class ProbeReader:
-    """Reads the last ``per_tick`` samples of every probe in one gather: ``(times (n,), values (n, K))``.
+def probe_columns(m: mujoco.MjModel) -> dict[str, slice]:
+    """Each probe's components among all probes' values laid end to end in :func:`probe_list`'s
+    order (the probe order): name (without the prefix) -> slice."""
+    out, k = {}, 0
+    for name, *_ in probe_list(has_suspension(m)):
+        dim = int(m.sensor(PREFIX + name).dim[0])
+        out[name] = slice(k, k + dim)
+        k += dim
+    return out
 
-    ``columns[name]`` is the slice of a probe's components in ``values``. All probes share one
-    sample period and length, so their ring buffers turn together: the cursor of the first tells
-    where the oldest sample of each is.
+
+class ProbeReader:
+    """Reads the last ``per_tick`` samples of every probe, all at once: ``(times (n,), values (n, K))``.
+
+    ``order``: which of the probes' K values (in the probe order, :func:`probe_columns`) each column
+    of ``values`` holds, a permutation of range(K) (default: the probe order). A reader whose order
+    is the ground-truth log's gathers the tick's rows straight into the log (:meth:`read_tick`'s
+    ``out``). ``columns[name]`` gives a probe's components in ``values``: a slice where they are
+    contiguous (or evenly spaced), their indices otherwise. All probes share one sample period and
+    length, so their ring buffers turn together: the cursor of the first tells where the oldest
+    sample of each is.
     """
 
-    def __init__(self, m: mujoco.MjModel):
+    def __init__(self, m: mujoco.MjModel, order: np.ndarray | None = None):
         plist = probe_list(has_suspension(m))
         probes = [m.sensor(PREFIX + p[0]) for p in plist]
         n = int(m.sensor_history[probes[0].id, 0])
@@ -130,32 +145,35 @@ class ProbeReader:
             raise ValueError("every probe needs the same nsample (see sampling.add_probes)")
         self.n = n
         self._probes = [(s.id, int(s.dim[0])) for s in probes]
-        self.columns: dict[str, slice] = {}
         # each buffer: [last compute time, cursor (newest), n times, n x dim values]; the slot of
         # each sample, oldest first, for each cursor position
         slot = (np.arange(n)[:, None] + 1 + np.arange(n)[None, :]) % n  # (cursor, sample)
         index = []  # per probe: (cursor, sample, dim) addresses into d.history
-        k = 0
-        for (name, *_), s in zip(plist, probes):
+        for s in probes:
             dim, adr = int(s.dim[0]), int(m.sensor_historyadr[s.id])
-            self.columns[name] = slice(k, k + dim)
-            k += dim
             index.append(adr + 2 + n + slot[:, :, None] * dim + np.arange(dim))
-        values = np.concatenate(index, axis=-1)  # (cursor, sample, K)
+        values = np.concatenate(index, axis=-1)  # (cursor, sample, K), the probe order
+        width = values.shape[-1]
+        order = np.arange(width) if order is None else np.asarray(order)
+        if order.shape != (width,) or not np.array_equal(np.sort(order), np.arange(width)):
+            raise ValueError(f"ProbeReader: order must be a permutation of the {width} probe values")
+        where = np.argsort(order)  # probe value -> its column in ``values``
+        in_probe_order = probe_columns(m)
+        self.columns: dict[str, slice | np.ndarray] = {name: as_slice(where[sl]) for name, sl in in_probe_order.items()}
         first = int(m.sensor_historyadr[probes[0].id])
         self._cursor = first + 1
         times = first + 2 + slot  # (cursor, sample): the first probe's sample times (all probes share them)
-        rows = np.concatenate([times[..., None], values], axis=-1)  # (cursor, sample, 1 + K): time, values
+        self._rows = np.ascontiguousarray(np.concatenate([times[..., None], values[..., order]], axis=-1))  # (cursor, n, 1 + K)
         self._history = DataViews(lambda d: d.history)
         self._vel = self.columns["platform_vel"]
         self._gyro = self.columns["platform_gyro"]
-        self._axes = np.r_[self.columns["platform_xaxis"], self.columns["platform_yaxis"], self.columns["platform_zaxis"]]
-        # read_tick's one gather: the rows, then the platform's orientations laid out (i, j, sample):
-        # R[i, j] (axis j's component i: the axes are R's columns), the sample fastest
-        R = values[..., self._axes].reshape(n, n, 3, 3).transpose(0, 3, 2, 1)  # (cursor, i, j, sample)
-        self._gather = np.concatenate([rows.reshape(n, -1), R.reshape(n, -1)], axis=1)  # (cursor, n (1 + K) + 9 n)
-        self._rows_shape = rows.shape[1:]
-        self._split = rows[0].size
+        axes = np.r_[tuple(in_probe_order[a] for a in ("platform_xaxis", "platform_yaxis", "platform_zaxis"))]
+        self._axes = where[axes]
+        # read_tick's second gather: the platform's orientations laid out (i, j, sample): R[i, j] (axis
+        # j's component i: the axes are R's columns), the sample fastest
+        R = values[..., axes].reshape(n, n, 3, 3).transpose(0, 3, 2, 1)  # (cursor, i, j, sample)
+        self._orientations = np.ascontiguousarray(R.reshape(n, -1))  # (cursor, 9 n)
+        self.width = 1 + width  # a row: the time, then the values
 
     def start(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Make the first sample the state at ``d.time`` (call after setting the initial state).
@@ -171,14 +189,21 @@ class ProbeReader:
         """The samples' times (n,) and values (n, K), oldest first: views of one new array."""
         return self.read_tick(d)[:2]
 
-    def read_tick(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`read` and the platform's orientation R (n, 3, 3) of each sample (:meth:`orientation`),
-        all views of one new array gathered at once. R's memory runs sample after sample for each
-        entry (a (3, 3, n) array transposed), as that of ``orientation`` on a block of samples does."""
+    def read_tick(self, d: mujoco.MjData, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`read` and the platform's orientation R (n, 3, 3) of each sample (:meth:`orientation`).
+
+        The rows (time, values) are gathered into ``out`` when given (a C-contiguous (n, 1 + K)
+        array: the log's next rows) or a new array, R into a new array of its own whose memory
+        runs sample after sample for each entry (a (3, 3, n) array transposed), as the
+        inclinometer's buffers were first made from (:class:`.sensors.Inclinometer`)."""
         h = self._history.get(d)
-        block = h[self._gather[int(h.item(self._cursor))]]
-        rows = block[: self._split].reshape(self._rows_shape)
-        return rows[:, 0], rows[:, 1:], block[self._split:].reshape(3, 3, self.n).transpose(2, 0, 1)
+        cursor = int(h.item(self._cursor))
+        if out is None:
+            rows = h[self._rows[cursor]]
+        else:
+            rows = np.take(h, self._rows[cursor], out=out, mode="clip")  # "clip": no buffering (the indices are in range)
+        R = h[self._orientations[cursor]].reshape(3, 3, self.n).transpose(2, 0, 1)
+        return rows[:, 0], rows[:, 1:], R
 
     def orientation(self, values: np.ndarray) -> np.ndarray:
         """The platform's orientation R (k, 3, 3) in samples ``values`` (k, K): its axes are R's columns."""

@@ -188,8 +188,8 @@ class Simulation:
         self._controller_name = sc.controller.cls
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
-        self._probes = ProbeReader(self.model)
-        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control, self._probes)
+        self.truth = TruthLog(self.model, self.idx, self.n_ticks * run.samples_per_control)
+        self._probes = ProbeReader(self.model, self.truth.order)  # gathers into the truth log's rows
         self.ticks = TickLog(self.n_ticks)
         self._probes.start(self.model, self.data)
         self.segments = tick_segments(run.steps_per_control, run.latency_steps, run.steps_per_sample)
@@ -274,11 +274,12 @@ class Simulation:
         # before reading the probes: MuJoCo resets the state (and its clock) on a divergence
         self._check_warnings(start + self._tick_span)
         self.log.time = float(d.time)
-        times, samples, orientation = self._probes.read_tick(d)
+        k = self._probes.n
+        times, samples, orientation = self._probes.read_tick(d, self.truth.rows(k))
         first = times.item(0)  # a float: the check in Python's arithmetic, not numpy's scalars'
         if abs(first - start) > self._grid_tolerance:
             raise SimulationError(f"probe samples off the sample grid: first at {first:.6f} s, tick at {start:.6f} s", start)
-        self.truth.append(times, samples)
+        self.truth.commit(k)
         # the first sample is the state read at the tick
         self.sensors.feed(*self._probes.imu_motion(samples[1:], orientation[1:]))
         self.tick += 1

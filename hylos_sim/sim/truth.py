@@ -1,9 +1,11 @@
 """Ground truth sampled from the simulator at ``run.sample_rate``, for metrics and telemetry.
 
 The samples come from the model's probes (:mod:`hylos_sim.plant.sampling`), which MuJoCo records on the
-sample grid while it steps; once per control tick they are copied into preallocated arrays
-(about ten slice copies, no loop over contacts or samples). Derived quantities (normal force,
-slip, power) are computed vectorised afterwards.
+sample grid while it steps. The log is one preallocated array of rows, a row a sample: its time,
+then the fields (``qpos``, ``qvel``, ``xmat``, ...) side by side. Each field is a view of its
+columns; the probe reader gathers each tick's samples straight into the next rows, in the log's
+column order (:attr:`TruthLog.order`): no copy after the gather, no loop over contacts or
+samples. Derived quantities (normal force, slip, power) are computed vectorised afterwards.
 """
 
 from __future__ import annotations
@@ -11,46 +13,63 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .columns import ColumnLog, column
 from ..control.kinematics import LEGS, cross
 from ..plant.model import Indices, joint_names
-from ..plant.sampling import ProbeReader
-from ..plant.views import as_slice
+from ..plant.sampling import probe_columns
+from .columns import column
 
 N_LEGS = 4
 CONTACT_FOUND_EPS = 0.5  # the sensor's 'found' count: at least one contact
 MIN_FORCE = 1e-6  # N: below this a found contact carries no load
 
 
-class TruthLog(ColumnLog):
-    """Preallocated ground-truth arrays; ``n`` rows filled so far.
+class TruthLog:
+    """Preallocated ground-truth rows; ``n`` of them filled so far.
 
-    The loop hands over each tick's probe samples as :class:`.ProbeReader` reads them
-    (:meth:`append` keeps the block); they are laid out into the fields (``qpos``, ``xmat``,
-    ``contact``, ...) a batch at a time: when ``BATCH`` rows are waiting, or when a field is read.
+    The loop gathers each tick's probe samples into :meth:`rows` (with a reader of :attr:`order`,
+    :class:`.ProbeReader`) and counts them with :meth:`commit`. The fields are views of the rows.
     """
 
     FIELDS = ("time", "qpos", "qvel", "xmat", "wheel_pos", "wheel_vel", "wheel_angvel", "com", "contact", "act_force")
     SHAPES = {"time": (), "xmat": (3, 3), "wheel_pos": (N_LEGS, 3), "wheel_vel": (N_LEGS, 3),
               "wheel_angvel": (N_LEGS, 3), "com": (3,), "contact": (N_LEGS, 7)}  # and qpos, qvel, act_force
-    BATCH = 320  # rows (32 ticks at the default rates)
 
-    def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int, reader: ProbeReader | None = None):
-        """Arrays for ``capacity`` samples, written once so that their memory is resident from the
-        start: a run's memory does not grow while it runs (about 1.1 kB a sample). ``reader``: the
-        :class:`.ProbeReader` whose samples will be appended (one of ``m``'s by default)."""
-        super().__init__({**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)}, capacity)
+    def __init__(self, m: mujoco.MjModel, idx: Indices, capacity: int):
+        """Rows for ``capacity`` samples, written once so that their memory is resident from the
+        start: a run's memory does not grow while it runs (about 1.1 kB a sample)."""
         self.act_dof = m.jnt_dofadr[m.actuator_trnid[idx.ctrl, 0]]
-        self._layout = _Layout(reader or ProbeReader(m), idx, {"qpos": m.nq, "qvel": m.nv})
+        self.order, self._fields = _layout(m, idx, {**self.SHAPES, "qpos": (m.nq,), "qvel": (m.nv,), "act_force": (len(idx.ctrl),)})
+        self.n, self.capacity = 0, 0
+        self._raw = np.zeros((0, 1 + len(self.order)))
+        self._resize(max(1, capacity))
 
-    def append(self, times: np.ndarray, samples: np.ndarray) -> None:
-        """Append samples: their times (k,) and probe values (k, K) as :class:`.ProbeReader` reads them
-        (kept, not copied: the reader returns new arrays)."""
-        self._keep((times, samples), len(times))
+    def _resize(self, capacity: int) -> None:
+        raw = np.full((capacity, self._raw.shape[1]), 0.0)  # written: resident
+        raw[: self.capacity] = self._raw
+        self._raw, self.capacity = raw, capacity
+        self._views = {name: raw[:, sl].reshape((capacity,) + shape) for name, (sl, shape) in self._fields.items()}
 
-    def _fill(self, batch: list[tuple[np.ndarray, np.ndarray]], a: int, b: int) -> None:
-        self._arrays["time"][a:b] = np.concatenate([t for t, _ in batch])
-        self._layout.fill(self._arrays, np.concatenate([v for _, v in batch]), a, b)
+    def rows(self, k: int) -> np.ndarray:
+        """The next ``k`` rows (a view, C-contiguous), to gather a tick's samples into; counted by
+        :meth:`commit`. The log grows (doubling) when they would not fit."""
+        while self.n + k > self.capacity:
+            self._resize(max(16, 2 * self.capacity))
+        return self._raw[self.n: self.n + k]
+
+    def commit(self, k: int) -> None:
+        """Count the ``k`` rows written into :meth:`rows`."""
+        self.n += k
+
+    def _column(self, name: str) -> np.ndarray:
+        """A field: the whole ``(capacity, ...)`` view of its columns, its first ``len(log)`` rows filled."""
+        return self._views[name]
+
+    @property
+    def nbytes(self) -> int:
+        return self._raw.nbytes
+
+    def __len__(self) -> int:
+        return self.n
 
     time = column("time")
     qpos = column("qpos")
@@ -111,87 +130,39 @@ class TruthLog(ColumnLog):
         return np.abs(self.act_force[rows] * self.qvel[rows][:, self.act_dof]).sum(axis=1)
 
 
-class _Layout:
-    """Where each field's components sit in the probes' columns.
+def _layout(m: mujoco.MjModel, idx: Indices, shapes: dict[str, tuple[int, ...]]) -> tuple[np.ndarray, dict]:
+    """The log's columns: ``order``, the probe value (in the probe order, :func:`.probe_columns`) that
+    each column after the time holds, and each field's ``(columns, shape)``, fields side by side in
+    FIELDS order. Every probe value lands in one column, each component of each field is one probe
+    value: a ValueError otherwise (a model whose probes do not cover its state)."""
+    c = probe_columns(m)
 
-    A field whose parts fill all of its components (qpos, qvel) is copied in one gather, its
-    components' columns in order; other columns that step evenly are held as slices
-    (:func:`.as_slice`), copied without a gather; the legs' probes, a block of columns laid out
-    alike for each leg, are read as views of that block (``legs``). Where the columns do not fall
-    so, they are gathered with their indices: the same values either way.
-    """
+    def comp(name: str, k: int = 0) -> int:  # probe value of component k of probe ``name``
+        return c[name].start + k
 
-    def __init__(self, reader: ProbeReader, idx: Indices, widths: dict[str, int] | None = None):
-        """``widths``: the number of components of the fields that parts may fill whole (qpos, qvel)."""
-        c = reader.columns
-
-        def leg(part):  # block columns of one probe per leg, leg after leg
-            return np.r_[tuple(c[f"{lg}_{part}"] for lg in LEGS)]
-
-        def joints(part):  # block columns of one scalar probe per joint, in actuator order
-            return np.array([c[f"{n}_{part}"].start for n in joint_names()])
-
-        self.reader = reader
-        r, v = idx.root_qpos, idx.root_qvel
-        self.parts = [("qpos", slice(r, r + 3), c["platform_pos"]), ("qpos", slice(r + 3, r + 7), c["platform_quat"]),
-                      ("qpos", idx.qpos, joints("pos")),
-                      ("qvel", slice(v, v + 3), c["platform_vel"]), ("qvel", slice(v + 3, v + 6), c["platform_gyro"]),
-                      ("qvel", idx.qvel, joints("vel")), ("com", slice(None), c["com"]),
-                      ("act_force", slice(None), joints("force"))]
-        if len(idx.susp_qpos):  # the legs' suspension slides
-            self.parts += [("qpos", idx.susp_qpos, np.array([c[f"{lg}_susp_pos"].start for lg in LEGS])),
-                           ("qvel", idx.susp_qvel, np.array([c[f"{lg}_susp_vel"].start for lg in LEGS]))]
-        self.parts = _merged(self.parts, widths or {}, max(sl.stop for sl in c.values()))
-        self.per_leg = {name: leg(name) for name in ("wheel_pos", "wheel_vel", "wheel_angvel", "contact")}
-        self.legs = _leg_block({name: c[f"{LEGS[0]}_{name}"] for name in self.per_leg}, self.per_leg)
-
-    def fill(self, arrays: dict[str, np.ndarray], raw: np.ndarray, a: int, b: int) -> None:
-        """Rows a:b of the fields from the probe samples ``raw`` (b - a, K)."""
-        for name, dst, src in self.parts:
-            arrays[name][a:b, dst] = raw[:, src]
-        arrays["xmat"][a:b] = self.reader.orientation(raw)
-        if self.legs is not None:
-            start, stride, fields = self.legs
-            legs = raw[:, start: start + N_LEGS * stride].reshape(b - a, N_LEGS, stride)
-            for name, cols in fields.items():
-                arrays[name][a:b] = legs[:, :, cols]
-        else:
-            for name, cols in self.per_leg.items():
-                arrays[name][a:b] = raw[:, cols].reshape(b - a, N_LEGS, -1)
-
-
-def _merged(parts: list[tuple[str, object, object]], widths: dict[str, int], ncols: int) -> list[tuple[str, object, object]]:
-    """``parts`` (field, components, columns) with the parts of each field of ``widths`` (its number
-    of components) merged into one ``(field, slice(None), the column of each component)`` when
-    together they fill each component once; every index a slice where it steps evenly."""
-    out = []
-    for name in dict.fromkeys(p[0] for p in parts):
-        mine = [p for p in parts if p[0] == name]
-        if name in widths:
-            n = widths[name]
-            cols, hits = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
-            for _, dst, src in mine:
-                comp = np.arange(n)[dst]
-                cols[comp] = np.arange(ncols)[src]
-                hits[comp] += 1
-            if np.all(hits == 1):
-                mine = [(name, slice(None), cols)]
-        out += [(n_, as_slice(dst), as_slice(src)) for n_, dst, src in mine]
-    return out
-
-
-def _leg_block(first: dict[str, slice], per_leg: dict[str, np.ndarray]) -> tuple[int, int, dict[str, slice]] | None:
-    """The legs' fields as one block of columns, ``(start, stride, field -> slice within a leg)``:
-    leg l's columns of a field are ``start + l * stride`` plus its slice. ``first``: each field's
-    columns for the first leg; ``per_leg``: each field's columns for all legs, leg after leg.
-    None when the columns do not fall so."""
-    start = min(s.start for s in first.values())
-    end = max(s.stop for s in first.values())
-    stride = end - start
-    fields = {name: slice(s.start - start, s.stop - start) for name, s in first.items()}
-    for name, cols in per_leg.items():
-        f = fields[name]
-        want = start + stride * np.arange(N_LEGS)[:, None] + np.arange(f.start, f.stop)
-        if cols.shape != (want.size,) or not np.array_equal(cols, want.ravel()):
-            return None
-    return start, stride, fields
+    src = {name: np.full(int(np.prod(shape, dtype=int)), -1) for name, shape in shapes.items() if name != "time"}
+    r, v = idx.root_qpos, idx.root_qvel
+    src["qpos"][r: r + 3] = [comp("platform_pos", k) for k in range(3)]
+    src["qpos"][r + 3: r + 7] = [comp("platform_quat", k) for k in range(4)]
+    src["qvel"][v: v + 3] = [comp("platform_vel", k) for k in range(3)]
+    src["qvel"][v + 3: v + 6] = [comp("platform_gyro", k) for k in range(3)]  # body frame (the imu site is aligned)
+    names = joint_names()  # in actuator order
+    src["qpos"][idx.qpos] = [comp(f"{n}_pos") for n in names]
+    src["qvel"][idx.qvel] = [comp(f"{n}_vel") for n in names]
+    src["act_force"][:] = [comp(f"{n}_force") for n in names]
+    if len(idx.susp_qpos):  # the legs' suspension slides
+        src["qpos"][idx.susp_qpos] = [comp(f"{leg}_susp_pos") for leg in LEGS]
+        src["qvel"][idx.susp_qvel] = [comp(f"{leg}_susp_vel") for leg in LEGS]
+    src["xmat"][:] = [comp(f"platform_{'xyz'[j]}axis", i) for i in range(3) for j in range(3)]  # R[i, j]: axis j's component i
+    src["com"][:] = [comp("com", k) for k in range(3)]
+    for name, dim in (("wheel_pos", 3), ("wheel_vel", 3), ("wheel_angvel", 3), ("contact", 7)):
+        src[name][:] = [comp(f"{leg}_{name}", k) for leg in LEGS for k in range(dim)]
+    fields, at = {"time": (0, ())}, 1
+    for name in TruthLog.FIELDS[1:]:
+        fields[name] = (slice(at, at + len(src[name])), shapes[name])
+        at += len(src[name])
+    order = np.concatenate([src[name] for name in TruthLog.FIELDS[1:]])
+    width = max(sl.stop for sl in c.values())
+    if np.any(order < 0) or not np.array_equal(np.sort(order), np.arange(width)):
+        raise ValueError("the probes do not cover the ground-truth fields one for one (see sampling.probe_list)")
+    return order, fields
