@@ -201,7 +201,7 @@ class ProbeReader:
         if out is None:
             rows = h[self._rows[cursor]]
         else:
-            rows = np.take(h, self._rows[cursor], out=out, mode="clip")  # "clip": no buffering (the indices are in range)
+            rows = h.take(self._rows[cursor], out=out, mode="clip")  # "clip": no buffering (the indices are in range)
         R = h[self._orientations[cursor]].reshape(3, 3, self.n).transpose(2, 0, 1)
         return rows[:, 0], rows[:, 1:], R
 
