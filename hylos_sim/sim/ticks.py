@@ -31,7 +31,8 @@ class TickLog(ColumnLog):
     def append(self, meas: Measurement, out: ControlOutput) -> None:
         if self.diagnostics is None:
             self._add_diagnostics(out.diagnostics)
-        self._keep((meas, out), 1)
+        # what the columns take, not the tick's objects: the rest of them is freed with the tick
+        self._keep((meas.time, (meas.phi, meas.psi), (meas.x, meas.y, meas.theta), out.targets, out.diagnostics), 1)
 
     def _add_diagnostics(self, diag) -> None:
         self.diagnostics = tuple(diag)
@@ -41,16 +42,15 @@ class TickLog(ColumnLog):
             self._shapes[name] = np.shape(diag[name])
             self._arrays[name] = np.zeros((self.capacity,) + self._shapes[name])
 
-    def _fill(self, batch: list[tuple[Measurement, ControlOutput]], a: int, b: int) -> None:
-        meas, out = [m for m, _ in batch], [o for _, o in batch]
+    def _fill(self, batch: list[tuple], a: int, b: int) -> None:
         arr = self._arrays
-        arr["time"][a:b] = [m.time for m in meas]
-        arr["measured"][a:b] = [(m.phi, m.psi) for m in meas]
-        arr["localisation"][a:b] = [(m.x, m.y, m.theta) for m in meas]
-        arr["targets"][a:b] = [o.targets.ravel() for o in out]
+        arr["time"][a:b] = [row[0] for row in batch]
+        arr["measured"][a:b] = [row[1] for row in batch]
+        arr["localisation"][a:b] = [row[2] for row in batch]
+        arr["targets"][a:b] = [row[3].ravel() for row in batch]
         for name in self.diagnostics or ():
             try:
-                arr[name][a:b] = [o.diagnostics[name] for o in out]
+                arr[name][a:b] = [row[4][name] for row in batch]
             except (KeyError, ValueError) as exc:
                 raise ValueError(f"controller diagnostic {name!r} changed its shape or went missing: {exc}") from None
 
