@@ -265,11 +265,15 @@ def leg_kinematics(params: RobotParams, alpha: np.ndarray, beta: np.ndarray) -> 
     4.1.0, numpy 2.4.6).
     """
     cos, sin = math.cos, math.sin  # on four legs' floats, math is cheaper than numpy's calls
-    basis = np.array([(1.0, cos(a), sin(a), cos(a + b), sin(a + b))
-                      for a, b in zip(np.asarray(alpha, float).tolist(), np.asarray(beta, float).tolist())])
+    rows = []  # loops, not comprehensions: on the loop's cold caches each code object costs
+    for a, b in zip(np.asarray(alpha, float).tolist(), np.asarray(beta, float).tolist()):
+        rows.append((1.0, cos(a), sin(a), cos(a + b), sin(a + b)))
+    basis = np.array(rows)
     out = (basis[:, None, :] @ param_constant(params, "fk", _fk_map))[:, 0]
     n = len(basis)
-    cols = {name: out[:, sl] if shape is None else out[:, sl].reshape((n,) + shape) for name, sl, shape in _FK_CUTS}
+    cols = {}
+    for name, sl, shape in _FK_CUTS:
+        cols[name] = out[:, sl] if shape is None else out[:, sl].reshape((n,) + shape)
     return LegState(params.hip, axis=params.axis, **cols)
 
 
@@ -349,9 +353,11 @@ def least_eigenvector(a00: float, a01: float, a02: float, a11: float, a12: float
     r = min(1.0, max(-1.0, det / (2.0 * p**3)))
     lam = q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
     rows = ((a00 - lam, a01, a02), (a01, a11 - lam, a12), (a02, a12, a22 - lam))
-    cands = (vec3.cross(rows[0], rows[1]), vec3.cross(rows[0], rows[2]), vec3.cross(rows[1], rows[2]))
-    best = max(cands, key=lambda c: vec3.dot(c, c))
-    return vec3.scale(best, 1.0 / math.sqrt(vec3.dot(best, best)))
+    c01, c02, c12 = vec3.cross(rows[0], rows[1]), vec3.cross(rows[0], rows[2]), vec3.cross(rows[1], rows[2])
+    n01, n02, n12 = vec3.dot(c01, c01), vec3.dot(c02, c02), vec3.dot(c12, c12)
+    best, size = (c02, n02) if n02 > n01 else (c01, n01)  # the first of the largest, as max() picks it
+    best, size = (c12, n12) if n12 > size else (best, size)
+    return vec3.scale(best, 1.0 / math.sqrt(size))
 
 
 def plane_normal(points: list) -> Vec:
@@ -390,7 +396,7 @@ def com_floats(params: RobotParams, state: LegState) -> Vec:
     """:func:`centre_of_mass` as floats."""
     mp, (cx, cy, cz) = param_constant(params, "platform_moment", lambda p: (p.platform_mass, tuple(p.platform_com.tolist())))
     k = 1.0 / params.total_mass
-    sx, sy, sz = (sum(c) for c in zip(*state.mass_moment.tolist()))  # the legs' moments
+    sx, sy, sz = map(sum, zip(*state.mass_moment.tolist()))  # the legs' moments
     return ((mp * cx + sx) * k, (mp * cy + sy) * k, (mp * cz + sz) * k)
 
 

@@ -25,6 +25,7 @@ control buys.
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 from typing import Any
 
@@ -155,7 +156,7 @@ class PaperController:
             # eq. 19: p_dot = Kp (p_d - p), p = (phi, psi, zg, x_1..x_4)
             error = [desired.phi - posture.phi, desired.psi - posture.psi, desired.zg - posture.zg]
             error += (desired.x - posture.x).tolist()
-            p_dot = [k * e for k, e in zip(self._kp, error)]
+            p_dot = list(map(operator.mul, self._kp, error))
             if cfg.feedforward_slope:
                 p_dot[0], p_dot[1] = np.add(p_dot[:2], self._slope_rate(normals[0], tilt)).tolist()
             rates = (p_dot[0], p_dot[1], theta_dot)

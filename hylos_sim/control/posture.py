@@ -142,7 +142,7 @@ def com_shift(params: RobotParams, legs: LegState, points: np.ndarray, phi: floa
     """
     (t0, t1, _) = tilt_rows(phi, psi)
     com, k = com_floats(params, legs), 1.0 / len(points)
-    sx, sy, sz = (sum(c) for c in zip(*points.tolist()))
+    sx, sy, sz = map(sum, zip(*points.tolist()))
     r = (com[0] - sx * k, com[1] - sy * k, com[2] - sz * k)
     gx, gy = vec3.dot(t0, r), vec3.dot(t1, r)  # the gap projected on the horizontal
     ex, ey = t0[0], t1[0]

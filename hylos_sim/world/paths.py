@@ -119,7 +119,8 @@ class ReferencePath:
             return self._pose[0 if i <= 0 else -1].copy(), np.zeros(3)
         t0, t1 = times[i - 1], times[i]
         f = (t - t0) / (t1 - t0)
-        return np.array([a + (b - a) * f for a, b in zip(self._poses[i - 1], self._poses[i])]), self._rate[i - 1].copy()
+        (x0, y0, h0), (x1, y1, h1) = self._poses[i - 1], self._poses[i]
+        return np.array((x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, h0 + (h1 - h0) * f)), self._rate[i - 1].copy()
 
     def _polyline(self) -> tuple[np.ndarray, "cKDTree | None"]:  # noqa: F821 (scipy is imported when needed)
         """The path's distinct vertices and a k-d tree of them, built once; no tree (None) for a
