@@ -27,6 +27,11 @@ from .kinematics import GRAVITY, LegState, RobotParams  # noqa: F401 (GRAVITY: f
 from .posture import TWIST_MODE, normal_forces  # noqa: F401 (normal_forces: part of this module's interface)
 
 
+def _area2(xa: float, ya: float, xb: float, yb: float, xc: float, yc: float) -> float:
+    """Twice the signed area of a triangle: det [[1, xa, ya], [1, xb, yb], [1, xc, yc]]."""
+    return (xb - xa) * (yc - ya) - (xc - xa) * (yb - ya)
+
+
 def twist_vector(points: np.ndarray) -> np.ndarray:
     """Unit twist vector (4,) of four contacts (4, 3) in R: orthogonal to span{1, x_i, y_i}.
 
@@ -38,12 +43,8 @@ def twist_vector(points: np.ndarray) -> np.ndarray:
     fourth too: no plane, no twist) it is ``TWIST_MODE``.
     """
     (x0, y0, _), (x1, y1, _), (x2, y2, _), (x3, y3, _) = np.asarray(points, float).tolist()
-
-    def area2(xa, ya, xb, yb, xc, yc):  # det [[1, xa, ya], [1, xb, yb], [1, xc, yc]]
-        return (xb - xa) * (yc - ya) - (xc - xa) * (yb - ya)
-
-    t = (area2(x1, y1, x2, y2, x3, y3), -area2(x0, y0, x2, y2, x3, y3),
-         area2(x0, y0, x1, y1, x3, y3), -area2(x0, y0, x1, y1, x2, y2))
+    t = (_area2(x1, y1, x2, y2, x3, y3), -_area2(x0, y0, x2, y2, x3, y3),
+         _area2(x0, y0, x1, y1, x3, y3), -_area2(x0, y0, x1, y1, x2, y2))
     norm = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2] + t[3] * t[3])
     if not norm > 1e-12:
         return TWIST_MODE.copy()

@@ -201,7 +201,7 @@ class Simulation:
         # views of MuJoCo's arrays the loop reads every tick (an attribute access builds a new array each time)
         self._warning_counts = self.data.warning.number  # MuJoCo counts into it
         self._warnings_seen: bytes | None = None  # all of MuJoCo's counts at the last check (_check_warnings)
-        self._ctrl = self.data.ctrl
+        self._ctrl, self._ctrl_slice = self.data.ctrl, self.idx.ctrl_slice
         self._dt = float(self.model.opt.timestep)
         self._tick_span = run.steps_per_control * self._dt  # s: a tick's physics steps (the warnings' stop time)
         self._grid_tolerance = 0.25 * self._dt  # s: how far the first probe sample may be from the tick's start
@@ -219,9 +219,6 @@ class Simulation:
         """Simulated time reached: MuJoCo's clock after the last tick, kept when a divergence made
         MuJoCo reset its state (and clock)."""
         return self.log.time
-
-    def _apply(self, targets: np.ndarray) -> None:
-        self._ctrl[self.idx.ctrl_slice] = targets
 
     def step_control(self) -> bool:
         """Advance one control period: True when a tick was run, False (and nothing done) once the
@@ -246,7 +243,7 @@ class Simulation:
         try:
             for n, on, write in self.segments:  # the sensors computed where they are read (sampling.tick_segments)
                 if write:
-                    self._apply(self.targets)
+                    self._ctrl[self._ctrl_slice] = self.targets
                 opt.disableflags = flags[on]
                 if n > STEP_CHUNK:
                     _step(m, d, n)
