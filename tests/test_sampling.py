@@ -58,23 +58,27 @@ def test_sensors_at_their_samples_only_change_nothing():
 
 
 def test_read_tick_gathers_the_samples_and_their_orientation_at_once():
-    """read_tick's times and values are read's; its R is orientation(values), its memory sample after
-    sample for each entry (the layout the inclinometer's buffers are made from)."""
+    """read_tick's times and values are read's; its R is orientation(values): a view of the values
+    (no second gather) in the probes' order and in the ground-truth log's, a gather in another."""
     from hylos_sim import Simulation
+    from hylos_sim.plant.sampling import ProbeReader
     from hylos_sim.scenario import SCENARIO_DIR
 
     sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 1.0})
     for _ in range(3):
         sim.step_control()
-    probes = sim._probes
-    times, values, R = probes.read_tick(sim.data)
-    t2, v2 = probes.read(sim.data)
-    assert np.array_equal(times, t2) and np.array_equal(values, v2)
-    assert times[0] == pytest.approx(0.2) and np.all(np.diff(times) > 0)  # the last tick's, [0.2, 0.3)
-    assert np.array_equal(R, probes.orientation(values))
-    assert R.strides[0] == R.itemsize and R.strides[2] < R.strides[1]
-    i, j = probes.columns["platform_xaxis"], probes.columns["platform_zaxis"]
-    assert np.array_equal(R[:, :, 0], values[:, i]) and np.array_equal(R[:, :, 2], values[:, j])
+    plain = ProbeReader(sim.model)  # the probe order
+    t0, v0, R0 = plain.read_tick(sim.data)
+    assert t0[0] == pytest.approx(0.2) and np.all(np.diff(t0) > 0)  # the last tick's, [0.2, 0.3)
+    i, j = plain.columns["platform_xaxis"], plain.columns["platform_zaxis"]
+    assert np.array_equal(R0[:, :, 0], v0[:, i]) and np.array_equal(R0[:, :, 2], v0[:, j])
+    shuffled = np.random.default_rng(0).permutation(v0.shape[1])
+    for probes, a_view in ((plain, True), (sim._probes, True), (ProbeReader(sim.model, shuffled), False)):
+        times, values, R = probes.read_tick(sim.data)
+        t2, v2 = probes.read(sim.data)
+        assert np.array_equal(times, t2) and np.array_equal(values, v2) and np.array_equal(times, t0)
+        assert np.array_equal(R, R0) and np.array_equal(R, probes.orientation(values))
+        assert np.shares_memory(R, values) == a_view
 
 
 def test_a_tick_cut_short_leaves_the_sensors_on(monkeypatch):

@@ -135,10 +135,11 @@ def test_inclinometer_filters_every_sample_once_in_order(flat_model):
             consume(s)
 
 
-def test_inclinometer_buffers_give_the_bits_of_concatenating_at_every_read(flat_model):
+def test_inclinometer_buffers_give_the_bits_of_making_them_at_every_read(flat_model):
     """The buffers the inclinometer keeps per input layout and refills in place read bit for bit what
-    an inclinometer that builds them afresh at every read (by concatenating) reads, while the fed
-    samples switch between two layouts (each its own buffers, the last velocity handed across)."""
+    an inclinometer that makes them afresh at every read reads, and what one fed the same samples
+    always in C order reads, while the fed samples switch between two layouts (each its own
+    buffers, the last velocity handed across)."""
     import mujoco
 
     from hylos_sim.plant.model import Indices
@@ -149,20 +150,23 @@ def test_inclinometer_buffers_give_the_bits_of_concatenating_at_every_read(flat_
     d, idx = mujoco.MjData(m), Indices(m)
     mujoco.mj_forward(m, d)
     cfg = InclinometerConfig(noise_deg=0.0, cutoff_hz=3.0)
-    kept, fresh = (Inclinometer(cfg, 0.01, np.random.default_rng(0)) for _ in range(2))
+    kept, fresh, plain = (Inclinometer(cfg, 0.01, np.random.default_rng(0)) for _ in range(3))
     rng = np.random.default_rng(2)
     for k in range(12):
         d.qvel[idx.root_qvel: idx.root_qvel + 3] = rng.standard_normal(3)
-        fresh._work.clear()  # no buffers kept: the concatenation at this read
-        assert kept.read(d, idx) == fresh.read(d, idx)
-        assert np.array_equal(kept.filtered, fresh.filtered), k
+        fresh._work.clear()  # no buffers kept: made again at this read
+        assert kept.read(d, idx) == fresh.read(d, idx) == plain.read(d, idx)
+        assert np.array_equal(kept.filtered, fresh.filtered) and np.array_equal(kept.filtered, plain.filtered), k
         v = rng.standard_normal((9, 3))
         R = np.linalg.qr(rng.standard_normal((9, 3, 3)))[0]
-        if k % 3 == 2:  # another layout: the transposed axes of the probe gather
+        plain.feed(v.copy(), R.copy())  # always C-contiguous
+        if k % 3 == 2:  # another layout: the axes transposed in memory
             v, R = np.asfortranarray(v), R.transpose(0, 2, 1).copy().transpose(0, 2, 1)
         kept.feed(v, R)
         fresh.feed(v, R)
     assert len(kept._work) == 2
+    for buf in kept._work.values():  # the orientations sample after sample, whatever layout they came in
+        assert buf.R.strides[0] == buf.R.itemsize and buf.R.strides[2] < buf.R.strides[1]
 
 
 def test_normal_blocks_hand_out_the_generators_own_draws_in_order():

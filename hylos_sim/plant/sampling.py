@@ -5,7 +5,7 @@ Ground truth and the inclinometer's accelerometer input are wanted at ``run.samp
 Python cost more than the controller; instead the model carries *probe* sensors with a history
 (MuJoCo >= 3.5: ``interval`` = the sample period, ``nsample`` = samples per control tick), so one
 ``mj_step(nstep=...)`` per tick samples them on the sample grid and the tick's samples are read
-back in two gathers (the rows, straight into the ground-truth log; the platform's orientations).
+back in one gather, straight into the ground-truth log.
 
 A probe computed in the step that starts at time t reads the state at t, so the samples of the
 tick [t0, t0 + T) are at t0, t0 + dt_s, ..., t0 + T - dt_s: the first is the state the
@@ -126,7 +126,7 @@ def probe_columns(m: mujoco.MjModel) -> dict[str, slice]:
 
 
 class ProbeReader:
-    """Reads the last ``per_tick`` samples of every probe, all at once: ``(times (n,), values (n, K))``.
+    """Reads the last ``per_tick`` samples of every probe in one gather: ``(times (n,), values (n, K))``.
 
     ``order``: which of the probes' K values (in the probe order, :func:`probe_columns`) each column
     of ``values`` holds, a permutation of range(K) (default: the probe order). A reader whose order
@@ -168,11 +168,14 @@ class ProbeReader:
         self._vel = self.columns["platform_vel"]
         self._gyro = self.columns["platform_gyro"]
         axes = np.r_[tuple(in_probe_order[a] for a in ("platform_xaxis", "platform_yaxis", "platform_zaxis"))]
-        self._axes = where[axes]
-        # read_tick's second gather: the platform's orientations laid out (i, j, sample): R[i, j] (axis
-        # j's component i: the axes are R's columns), the sample fastest
-        R = values[..., axes].reshape(n, n, 3, 3).transpose(0, 3, 2, 1)  # (cursor, i, j, sample)
-        self._orientations = np.ascontiguousarray(R.reshape(n, -1))  # (cursor, 9 n)
+        self._axes = where[axes]  # R[i, j] = axis j's component i (the axes are R's columns) at self._axes[3 j + i]
+        # where the axes fill 9 columns in a row, R is a view of them: R's rows one after the other
+        # (the ground-truth order, "rows"), or its columns (the probe order, "columns")
+        start = int(self._axes.min())
+        block = start + np.arange(9).reshape(3, 3)  # block[i, j]: the column of R[i, j] when R's rows are laid out
+        self._R_layout = ("rows" if np.array_equal(self._axes.reshape(3, 3).T, block) else
+                          "columns" if np.array_equal(self._axes.reshape(3, 3), block) else None)
+        self._R_start = start
         self.width = 1 + width  # a row: the time, then the values
 
     def start(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
@@ -190,23 +193,27 @@ class ProbeReader:
         return self.read_tick(d)[:2]
 
     def read_tick(self, d: mujoco.MjData, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`read` and the platform's orientation R (n, 3, 3) of each sample (:meth:`orientation`).
-
-        The rows (time, values) are gathered into ``out`` when given (a C-contiguous (n, 1 + K)
-        array: the log's next rows) or a new array, R into a new array of its own whose memory
-        runs sample after sample for each entry (a (3, 3, n) array transposed), as the
-        inclinometer's buffers were first made from (:class:`.sensors.Inclinometer`)."""
+        """:meth:`read` and the platform's orientation R (n, 3, 3) of each sample (:meth:`orientation`),
+        in one gather: into ``out`` when given (a C-contiguous (n, 1 + K) array: the log's next
+        rows), else into a new array."""
         h = self._history.get(d)
         cursor = int(h.item(self._cursor))
         if out is None:
             rows = h[self._rows[cursor]]
         else:
             rows = h.take(self._rows[cursor], out=out, mode="clip")  # "clip": no buffering (the indices are in range)
-        R = h[self._orientations[cursor]].reshape(3, 3, self.n).transpose(2, 0, 1)
-        return rows[:, 0], rows[:, 1:], R
+        values = rows[:, 1:]
+        return rows[:, 0], values, self.orientation(values)
 
     def orientation(self, values: np.ndarray) -> np.ndarray:
-        """The platform's orientation R (k, 3, 3) in samples ``values`` (k, K): its axes are R's columns."""
+        """The platform's orientation R (k, 3, 3) in samples ``values`` (k, K): its axes are R's columns.
+        A view of ``values`` where the axes fill a block of 9 columns (both orders this reader is made
+        with here), a gather otherwise."""
+        k, a = len(values), self._R_start
+        if self._R_layout == "rows":
+            return values[:, a: a + 9].reshape(k, 3, 3)
+        if self._R_layout == "columns":
+            return values[:, a: a + 9].reshape(k, 3, 3).transpose(0, 2, 1)
         return values[:, self._axes].reshape(-1, 3, 3).transpose(0, 2, 1)
 
     def platform_motion(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

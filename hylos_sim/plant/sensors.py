@@ -236,15 +236,16 @@ class Inclinometer:
             # the velocities v_prev, v..., v_now (k + 2, 3), the orientations R..., R_now (k + 1, 3, 3)
             # and dv = (v[1:] - v[:-1]) / dt + g (k + 1, 3), in buffers kept from the first read with
             # inputs of this length and layout and refilled in place (nothing else keeps a view of
-            # them). The buffers are made by concatenating, as every read once did: numpy lays a
-            # concatenation out after its inputs' strides, and the product below is computed on that
-            # layout (on the probes' transposed axes, numpy's own loop rather than BLAS), so the
-            # readings are bit for bit those of concatenating at every read.
+            # them). The orientations' buffer runs sample after sample for each entry (a (3, 3, k + 1)
+            # array transposed), whatever the layout R comes in: numpy computes the product below on
+            # that layout with its own loop rather than BLAS, and its rounding is the readings'.
             key = (len(v), v.strides, R.strides)
             buf = self._work.get(key)
             if buf is None:
                 vs = np.concatenate([self._v_prev[None], v, v_now[None]])
-                buf = self._work[key] = _SampleBuffers(vs, np.concatenate([R, R_now]), (vs[1:] - vs[:-1]) * self._inv_dt + self._g)
+                Rs = np.empty((3, 3, len(R) + 1)).transpose(2, 0, 1)
+                Rs[:-1], Rs[-1] = R, R_now33
+                buf = self._work[key] = _SampleBuffers(vs, Rs, (vs[1:] - vs[:-1]) * self._inv_dt + self._g)
             else:
                 buf.v[0] = self._v_prev  # first: v_prev may be this buffer's last row
                 buf.v_mid[...], buf.v_last[...] = v, v_now
