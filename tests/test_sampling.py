@@ -127,3 +127,13 @@ def test_a_world_mujoco_refuses_in_a_batch_keeps_its_sensors_on(monkeypatch):
     assert results[1].error is not None and "MuJoCo error" in str(results[1].error)
     assert results[0].error is None and sims[0].tick == sims[0].n_ticks  # the other went on to its end
     assert not sims[1].model.opt.disableflags & SENSORS_OFF
+
+
+def test_probe_reader_refuses_an_order_that_is_not_a_permutation():
+    from hylos_sim.plant.sampling import ProbeReader, probe_columns
+
+    sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 0.2})
+    width = max(sl.stop for sl in probe_columns(sim.model).values())
+    for order in (np.arange(width - 1), np.r_[0, np.arange(width - 1)], np.arange(width).reshape(2, -1)):
+        with pytest.raises(ValueError, match="permutation"):
+            ProbeReader(sim.model, order)

@@ -176,7 +176,6 @@ class ProbeReader:
         self._R_layout = ("rows" if np.array_equal(self._axes.reshape(3, 3).T, block) else
                           "columns" if np.array_equal(self._axes.reshape(3, 3), block) else None)
         self._R_start = start
-        self.width = 1 + width  # a row: the time, then the values
 
     def start(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Make the first sample the state at ``d.time`` (call after setting the initial state).
@@ -207,8 +206,8 @@ class ProbeReader:
 
     def orientation(self, values: np.ndarray) -> np.ndarray:
         """The platform's orientation R (k, 3, 3) in samples ``values`` (k, K): its axes are R's columns.
-        A view of ``values`` where the axes fill a block of 9 columns (both orders this reader is made
-        with here), a gather otherwise."""
+        A view of ``values`` where the axes fill a block of 9 columns (as in the probes' order and
+        in the ground-truth log's), a gather otherwise."""
         k, a = len(values), self._R_start
         if self._R_layout == "rows":
             return values[:, a: a + 9].reshape(k, 3, 3)

@@ -182,7 +182,6 @@ class Inclinometer:
         # joint's linear velocity (world frame) is the site's, its angular velocity (body frame) the site's
         self._views = DataViews(lambda d, idx: (d.qvel[idx.root_qvel: idx.root_qvel + 3],
                                                 d.qvel[idx.root_qvel + 3: idx.root_qvel + 6],
-                                                d.site_xmat[idx.imu_site].reshape(1, 3, 3),
                                                 d.site_xmat[idx.imu_site].reshape(3, 3)))
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
@@ -227,9 +226,9 @@ class Inclinometer:
         """True specific force (k, 3) and angular velocity (k, 3) in R of the samples since the last
         read and of this one (at the first read: this one only, at rest: f = R^T g); the angular
         velocity None after the first read when there is no IMU to read it."""
-        v_now, w_now, R_now, R_now33 = self._views.get(d, idx)
+        v_now, w_now, R_now = self._views.get(d, idx)
         if self._v_prev is None:
-            f, w = (R_now33.T @ self._g)[None], w_now[None].copy()
+            f, w = (R_now.T @ self._g)[None], w_now[None].copy()
             self._v_prev = v_now.copy()  # MjData's memory changes as MuJoCo steps
         else:
             v, R, w = self._pending or (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
@@ -244,12 +243,12 @@ class Inclinometer:
             if buf is None:
                 vs = np.concatenate([self._v_prev[None], v, v_now[None]])
                 Rs = np.empty((3, 3, len(R) + 1)).transpose(2, 0, 1)
-                Rs[:-1], Rs[-1] = R, R_now33
+                Rs[:-1], Rs[-1] = R, R_now
                 buf = self._work[key] = _SampleBuffers(vs, Rs, (vs[1:] - vs[:-1]) * self._inv_dt + self._g)
             else:
                 buf.v[0] = self._v_prev  # first: v_prev may be this buffer's last row
                 buf.v_mid[...], buf.v_last[...] = v, v_now
-                buf.R_head[...], buf.R_last[...] = R, R_now33
+                buf.R_head[...], buf.R_last[...] = R, R_now
                 np.subtract(buf.v_tail, buf.v_head, out=buf.dv)
                 buf.dv *= self._inv_dt
                 buf.dv += self._g
