@@ -134,6 +134,6 @@ def test_probe_reader_refuses_an_order_that_is_not_a_permutation():
 
     sim = Simulation.from_file(SCENARIO_DIR / "flat_line.toml", {"run.duration": 0.2})
     width = max(sl.stop for sl in probe_columns(sim.model).values())
-    for order in (np.arange(width - 1), np.r_[0, np.arange(width - 1)], np.arange(width).reshape(2, -1)):
+    for order in (np.arange(width - 1), np.r_[0, np.arange(width - 1)], np.arange(width)[None]):
         with pytest.raises(ValueError, match="permutation"):
             ProbeReader(sim.model, order)
