@@ -1,17 +1,21 @@
 """Twist-mode force levelling (hylos_sim/control/levelling.py, docs/levelling.md)."""
 
+import mujoco
 import numpy as np
 import pytest
 
 from hylos_sim import Simulation, load_scenario
-from hylos_sim.control.kinematics import centre_of_mass, leg_kinematics
+from hylos_sim.control.kinematics import LEGS, attitude, centre_of_mass, leg_kinematics
 from hylos_sim.control.levelling import (fill_unread, forces_from_efforts, gain_bound, link_gravity_torques,
                                          loop_matrix, simulate_loop, twist_vector)
 from hylos_sim.control.posture import TWIST_MODE, com_shift, pressure_shift, tilt_matrix
-from hylos_sim.plant.model import build_model, robot_params
+from hylos_sim.errors import ConfigError
+from hylos_sim.plant.model import Indices, build_model, robot_params, suspension
 from hylos_sim.scenario import SCENARIO_DIR
 
-K_SPRING, C_DAMP = 5000.0, 250.0
+from conftest import random_configuration, set_configuration
+
+K_SPRING, C_DAMP = suspension(build_model(None, 0.001))  # the model's leg suspension (models/hylos.xml)
 
 
 @pytest.fixture(scope="module")
@@ -66,6 +70,75 @@ def test_the_servo_torques_give_back_the_wheel_forces(params):
         est, ok = forces_from_efforts(params, legs, n, efforts, phi, psi, a, b)
         assert ok.all()
         np.testing.assert_allclose(est, f, atol=1e-9)
+
+
+def test_the_links_gravity_torques_are_mujocos(params):
+    """link_gravity_torques against MuJoCo's bias force (gravity alone at rest) on the hips and
+    knees, at random leg angles and platform orientations, gravity expressed in R."""
+    m = build_model(None, 0.001)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(11)
+    dofs = [[m.joint(f"{leg}_{j}").dofadr[0] for j in ("alpha", "beta")] for leg in LEGS]
+    for _ in range(10):
+        a, b, g = random_configuration(params, rng)
+        idx = set_configuration(m, d, a, b, g, quat=rng.normal(size=4))
+        mujoco.mj_forward(m, d)
+        R = d.xmat[idx.platform].reshape(3, 3)
+        tau = link_gravity_torques(params, leg_kinematics(params, a, b), R.T @ m.opt.gravity)
+        np.testing.assert_allclose(tau, -d.qfrc_bias[dofs], atol=1e-10)
+        assert np.abs(tau).max() > 0.1
+
+
+def test_the_wheel_forces_from_mujocos_statics(params):
+    """Efforts that hold known ground forces at rest, from MuJoCo's statics (the servo effort plus
+    the bias force plus J^T f at each contact point, by mj_jac, is zero), give the forces back."""
+    m = build_model(None, 0.001)
+    d = mujoco.MjData(m)
+    idx = Indices(m)
+    rng = np.random.default_rng(12)
+    dofs = [[m.joint(f"{leg}_{j}").dofadr[0] for j in ("alpha", "beta")] for leg in LEGS]
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    jac = np.zeros((3, m.nv))
+    for _ in range(10):
+        a = params.home[:, 0] + rng.uniform(-0.3, 0.3, 4)
+        b = params.home[:, 1] + rng.uniform(-0.5, 0.5, 4)
+        phi, psi = rng.uniform(-0.2, 0.2, 2)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, attitude(rng.uniform(-1, 1), psi, phi).ravel())
+        set_configuration(m, d, a, b, np.zeros(4), quat=quat)
+        mujoco.mj_forward(m, d)
+        R = d.xmat[idx.platform].reshape(3, 3)
+        legs = leg_kinematics(params, a, b)
+        f = np.column_stack([rng.uniform(-5, 5, 4), np.zeros(4), rng.uniform(5, 50, 4)])
+        efforts = np.zeros((4, 4))
+        for i in range(4):
+            point = d.xpos[idx.platform] + R @ (legs.centre[i] - params.rw[i] * n[i])
+            mujoco.mj_jac(m, d, jac, None, point, idx.wheel_bodies[i])
+            efforts[i, :2] = d.qfrc_bias[dofs[i]] - (jac.T @ (R @ f[i]))[dofs[i]]
+        est, ok = forces_from_efforts(params, legs, n, efforts, phi, psi, a, b)
+        assert ok.all()
+        np.testing.assert_allclose(est, f, atol=1e-9)
+
+
+def test_the_twist_loop_takes_the_legs_compliance_from_the_model():
+    """k and c default to the compiled model's suspension, and follow plant.suspension_stiffness;
+    the options override them; rigid legs need them set."""
+    sc = SCENARIO_DIR / "paper_slopes.toml"
+    short = {"run.duration": 0.1}
+    lev = Simulation(load_scenario(sc, short)).controller.levelling
+    assert (lev.stiffness, lev.damping) == (K_SPRING, C_DAMP) and K_SPRING > 0
+    lev = Simulation(load_scenario(sc, {**short, "plant.suspension_stiffness": 2000.0})).controller.levelling
+    assert (lev.stiffness, lev.damping) == (2000.0, C_DAMP)
+    assert lev.gain == pytest.approx(0.5 * gain_bound(2000.0, C_DAMP, 0.1))
+    lev = Simulation(load_scenario(sc, {**short, "controller.levelling_stiffness": 3000.0,
+                                        "controller.levelling_damping": 0.0})).controller.levelling
+    assert (lev.stiffness, lev.damping) == (3000.0, 0.0)
+    rigid = {**short, "plant.suspension_stiffness": 0.0}
+    with pytest.raises(ConfigError, match="controller.*rigid.*levelling_stiffness"):
+        Simulation(load_scenario(sc, rigid))
+    lev = Simulation(load_scenario(sc, {**rigid, "controller.levelling_stiffness": 4e5})).controller.levelling
+    assert (lev.stiffness, lev.damping) == (4e5, 0.0)
+    assert Simulation(load_scenario(sc, {**rigid, "controller.levelling": "off"})).controller.levelling is None
 
 
 def test_one_unread_leg_is_filled_from_the_total():

@@ -52,6 +52,9 @@ class RobotParams:
     platform_com: np.ndarray
     link_mass: np.ndarray  # (4, 3): thigh, shank, steer + wheel
     link_com: np.ndarray  # (4, 3, 3): com in thigh frame, shank frame, steer frame
+    # each leg's suspension along its shank: stiffness N/m, damping N s/m (0, 0: rigid legs)
+    suspension_stiffness: float = 0.0
+    suspension_damping: float = 0.0
     # constants of the model that the per-tick math reuses, made once (:func:`param_constant`)
     constants: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 

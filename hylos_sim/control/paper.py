@@ -65,8 +65,10 @@ class PaperConfig(Config):
                            "sensors, or from the leg servos' torques", choices=("off", "sensors", "torques"))
     levelling_gain: float | None = field(None, doc="twist loop gain K, stable below 2 / (1 + 2 c / (k T)) (1.0 at 10 Hz, "
                                          "0.33 at 50 Hz); default half that bound at the control period", ge=0.0, le=20.0)
-    levelling_stiffness: float = field(5000.0, unit="N/m", doc="the legs' stiffness along the normal k (models/hylos.xml)", gt=0.0)
-    levelling_damping: float = field(250.0, unit="N s/m", doc="the legs' damping along the normal c", ge=0.0)
+    levelling_stiffness: float | None = field(None, unit="N/m", doc="the legs' stiffness along the normal k (default: "
+                                              "the model's leg suspension, as the robot's parameters give it)", gt=0.0)
+    levelling_damping: float | None = field(None, unit="N s/m", doc="the legs' damping along the normal c (default: "
+                                            "the model's leg suspension)", ge=0.0)
     force_source: str = field("auto", doc="forces for force_balance when levelling is off: auto (sensors if "
                               "present, else torques), sensors, torques", choices=("auto", "sensors", "torques"))
     min_contact_speed: float = field(0.02, unit="m/s", doc="below this contact speed the steering is held", ge=0.0)
@@ -129,9 +131,10 @@ class PaperController:
         self.prev_slope: tuple[float, float] | None = None
         self.levelling = None
         if cfg.levelling != "off":
-            bound = gain_bound(cfg.levelling_stiffness, cfg.levelling_damping, self.ctrl_dt)
+            stiffness, damping = self._leg_compliance(params, cfg)
+            bound = gain_bound(stiffness, damping, self.ctrl_dt)
             gain = 0.5 * bound if cfg.levelling_gain is None else cfg.levelling_gain
-            self.levelling = TwistLevelling(gain, cfg.levelling_stiffness, cfg.levelling_damping, self.ctrl_dt)
+            self.levelling = TwistLevelling(gain, stiffness, damping, self.ctrl_dt)
         source = cfg.levelling if cfg.levelling != "off" else cfg.force_source
         self.force_source = source if (cfg.levelling != "off" or cfg.desired_posture == "force_balance") else None
 
@@ -190,6 +193,16 @@ class PaperController:
         targets = np.array(rows)
         twist = self.levelling.force if self.levelling is not None else 0.0
         return PaperOutput(targets, None, posture, desired, normals, points, sol.gamma.copy(), err, u_d, scale, twist)
+
+    @staticmethod
+    def _leg_compliance(params, cfg: PaperConfig) -> tuple[float, float]:
+        """The twist loop's k and c: the options where set, else the robot's leg suspension."""
+        stiffness = params.suspension_stiffness if cfg.levelling_stiffness is None else cfg.levelling_stiffness
+        damping = params.suspension_damping if cfg.levelling_damping is None else cfg.levelling_damping
+        if stiffness <= 0.0:
+            raise ValueError(f"levelling = {cfg.levelling!r} needs the legs' stiffness, and the robot's legs are rigid "
+                             "(no suspension): set levelling_stiffness (and levelling_damping), or levelling = 'off'")
+        return stiffness, damping
 
     def _normal_forces(self, meas: Measurement, legs, normals: np.ndarray) -> np.ndarray | None:
         """The wheels' normal forces (4,) N for levelling and force_balance, from the chosen source."""

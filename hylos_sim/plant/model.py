@@ -180,13 +180,28 @@ def robot_params(m: mujoco.MjModel) -> RobotParams:
         link_com.append([thigh.ipos.copy(), shank.ipos.copy(), wheel_com])
     platform = body("platform")
     arr = np.asarray
+    stiffness, damping = suspension(m)
     return RobotParams(
         hip=arr(hip), axis=arr(axis), knee_offset=arr(knee_off), wheel_offset=arr(wheel_off),
         steer_rot=arr(steer_rot), steer_axis=arr(steer_axis), wheel_axis=arr(wheel_axis), rw=arr(rw),
         joint_range=arr(ranges), speed_limit=arr(limits), home=arr(home),
         platform_mass=float(platform.mass[0]), platform_com=platform.ipos.copy(),
-        link_mass=arr(link_mass), link_com=arr(link_com),
+        link_mass=arr(link_mass), link_com=arr(link_com), suspension_stiffness=stiffness, suspension_damping=damping,
     )
+
+
+def suspension(m: mujoco.MjModel) -> tuple[float, float]:
+    """The legs' suspension slides' stiffness (N/m) and damping (N s/m), the same on every leg;
+    (0, 0) for rigid legs (no slides, or slides locked by :func:`set_compliance`)."""
+    try:
+        joints = [m.joint(SUSPENSION.format(leg=leg)) for leg in LEGS]
+    except KeyError:
+        return 0.0, 0.0
+    pairs = {(float(m.jnt_stiffness[j.id]), float(m.dof_damping[j.dofadr[0]])) for j in joints}
+    if len(pairs) != 1:
+        raise ValueError(f"the legs' suspensions differ (stiffness, damping): {sorted(pairs)}")
+    stiffness, damping = pairs.pop()
+    return (stiffness, damping) if stiffness > 0 else (0.0, 0.0)
 
 
 class Indices:
