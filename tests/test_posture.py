@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from hylos_sim.control.kinematics import average_plane_normal, centre_of_mass, leg_kinematics
+from hylos_sim.control.kinematics import average_plane_normal, centre_of_mass, cross, leg_kinematics
 from hylos_sim.control.posture import (
     TWIST_MODE, com_shift, desired_posture, estimate_normals, force_angle_margin, force_angle_margins, measure_posture,
     normal_forces, plane_residual, tilt_matrix, twist_load,
@@ -33,23 +33,44 @@ def test_level_symmetric_robot_wants_its_nominal_wheelbases(params):
     assert (d.phi, d.psi, d.zg) == (0.0, 0.0, 0.3)
 
 
-@pytest.mark.parametrize("psi_deg", [-10.0, 10.0])
-def test_paper_rule_moves_the_contacts_under_the_projected_com(params, psi_deg):
-    """Pitched nose down (psi > 0) the COM projects ahead of the contacts: the wheels move forward."""
-    legs = home(params)
-    psi = np.radians(psi_deg)
+def _shift_wheels(params, alpha, beta, dx):
+    """Leg angles that move every wheel centre by dx along x of R at its height (Newton on the
+    wheel centres' x and z)."""
+    target = leg_kinematics(params, alpha, beta).centre + np.array([dx, 0.0, 0.0])
+    a, b = np.array(alpha, float), np.array(beta, float)
+    for _ in range(30):
+        legs = leg_kinematics(params, a, b)
+        err = (target - legs.centre)[:, [0, 2]]
+        if np.abs(err).max() < 1e-13:
+            break
+        jac = np.stack([cross(legs.axis, legs.centre - legs.hip)[:, [0, 2]],
+                        cross(legs.axis, legs.centre - legs.knee)[:, [0, 2]]], axis=-1)
+        step = np.linalg.solve(jac, err[..., None])[..., 0]
+        a, b = a + step[:, 0], b + step[:, 1]
+    return a, b
+
+
+def _horizontal_gap(params, legs, psi):
+    """The centre of mass ahead of the contacts' centre, horizontally along the platform's x (m)."""
     n = np.tile([0.0, 0.0, 1.0], (4, 1))
     _, points = measure_posture(params, legs, n, 0.0, psi)
-    shift = com_shift(params, legs, points, 0.0, psi)
-    assert np.sign(shift) == np.sign(psi_deg) and abs(shift) > 0.01
-    # the shifted contacts (and the part of the legs that moves with them) bring the gap to ~zero
     tilt = tilt_matrix(0.0, psi)
-    com = centre_of_mass(params, legs)
-    from hylos_sim.control.posture import _moving_fraction
+    return (tilt @ (centre_of_mass(params, legs) - points.mean(axis=0)))[0], points
 
-    com_h = (tilt @ (com + _moving_fraction(params) * np.array([shift, 0, 0])))[0]
-    cen_h = (tilt @ (points.mean(axis=0) + np.array([shift, 0, 0])))[0]
-    assert com_h == pytest.approx(cen_h, abs=1e-9)
+
+@pytest.mark.parametrize("psi_deg", [-10.0, -5.0, 5.0, 10.0])
+def test_paper_rule_moves_the_contacts_under_the_projected_com(params, psi_deg):
+    """Pitched nose down (psi > 0) the COM projects ahead of the contacts: the wheels move forward,
+    and moving the legs by the shift (wheel centres at their heights, solved on the kinematics)
+    brings the COM over the contacts' centre, to second order in the shift."""
+    legs = home(params)
+    psi = np.radians(psi_deg)
+    gap, points = _horizontal_gap(params, legs, psi)
+    shift = com_shift(params, legs, points, 0.0, psi)
+    assert np.sign(shift) == np.sign(psi_deg) and abs(shift) > 0.005
+    a, b = _shift_wheels(params, params.home[:, 0], params.home[:, 1], shift)
+    after, _ = _horizontal_gap(params, leg_kinematics(params, a, b), psi)
+    assert abs(gap) > 0.015 and abs(after) < 0.03 * abs(gap)
 
 
 def test_plane_residual_is_the_twist_mode():

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import vec3
-from .kinematics import LegState, RobotParams, centre_of_mass, com_floats, contact_points, cross, param_constant, plane_normal
+from .kinematics import (LegState, RobotParams, centre_of_mass, com_floats, contact_points, cross, leg_kinematics,
+                         param_constant, plane_normal)
 
 SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
 STABILITY_CANDIDATES = 17  # shifts tried by the stability rule
@@ -126,10 +127,25 @@ def twist_load(forces: np.ndarray, normals: np.ndarray) -> float:
 
 
 def _moving_fraction(params: RobotParams) -> float:
-    """Share of the mass that moves with a common wheelbase shift (shanks, wheels, half thighs)."""
+    """How far the centre of mass moves along x of R per unit of a common wheelbase shift: every
+    wheel centre moved by s along x at its height, at the home posture (to first order in s).
+
+    Each leg's (alpha, beta) rates for a unit x rate of its wheel centre and none in z come from
+    the wheel centre's columns of eq. 8 (axis x (C - hip), axis x (C - knee)); the centre of mass
+    is differentiated along them (a central difference of :func:`centre_of_mass`). The links move
+    by less than the wheels (the thigh turns about the hip), so the share is well below the links'
+    share of the mass.
+    """
     def make(p: RobotParams) -> float:
-        m = p.link_mass
-        return float((0.5 * m[:, 0] + m[:, 1] + m[:, 2]).sum() / p.total_mass)
+        a0, b0 = p.home[:, 0], p.home[:, 1]
+        legs = leg_kinematics(p, a0, b0)
+        ja = cross(legs.axis, legs.centre - legs.hip)[:, [0, 2]]
+        jb = cross(legs.axis, legs.centre - legs.knee)[:, [0, 2]]
+        rates = np.linalg.solve(np.stack([ja, jb], axis=-1), np.tile([1.0, 0.0], (len(a0), 1))[..., None])[..., 0]
+        h = 1e-5
+        ahead = centre_of_mass(p, leg_kinematics(p, a0 + h * rates[:, 0], b0 + h * rates[:, 1]))
+        behind = centre_of_mass(p, leg_kinematics(p, a0 - h * rates[:, 0], b0 - h * rates[:, 1]))
+        return float((ahead[0] - behind[0]) / (2.0 * h))
 
     return param_constant(params, "moving_fraction", make)
 
