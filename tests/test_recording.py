@@ -1,6 +1,7 @@
 """Recordings: what is recorded is the truth, inspect recomputes the run's metrics, runs replay."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -170,8 +171,10 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "received.rrd"
+    # its own process group, stopped as a terminal's Ctrl-C stops it: SIGINT to the group reaches
+    # the server binary itself, not only the Python launcher in front of it
     server = subprocess.Popen([_rerun_cli(), "--save", str(out), "--port", str(port), "--bind", "127.0.0.1"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.time() + 60
         while time.time() < deadline:  # wait until it listens
@@ -184,8 +187,12 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         assert r.returncode == 0, r.stderr
         time.sleep(1.0)
     finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=60)
+        os.killpg(server.pid, signal.SIGINT)
+        try:
+            server.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+            raise
     with RecordingReader(out) as rec:
         t, v = rec.series("/posture/pitch/true")
         assert len(t) == 200 and rec.run_end["status"] == "complete"
