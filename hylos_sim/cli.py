@@ -240,8 +240,14 @@ def cmd_sweep(args) -> int:
     from .data import sweep_path
     from .files import check_output
 
-    if args.workers is not None and args.workers < 1:
-        raise HylosError(f"--workers {args.workers}: must be at least 1")
+    if args.workers is not None:
+        from .machine import cores
+        from .sweep.batches import MAX_WORKERS_PER_CORE
+
+        limit = MAX_WORKERS_PER_CORE * cores()
+        if not 1 <= args.workers <= limit:
+            raise HylosError(f"--workers {args.workers}: must be between 1 and {limit} ({MAX_WORKERS_PER_CORE} a core "
+                             f"on this machine's {cores()}); for more, start a cluster and give --address")
     if args.batch is not None and args.batch < 1:
         raise HylosError(f"--batch {args.batch}: must be at least 1")
     spec = sw.load_sweep(sweep_path(args.sweep))

@@ -85,6 +85,8 @@ def test_plan_follows_the_machine_and_can_be_overridden():
     assert plan(8, n_cores=2, memory=200 << 20).batch == 1  # little memory: small batches
     assert plan(100, n_cores=4, memory=64 << 30).batch == 16
     assert plan(8, workers=1, batch=3, n_cores=2).__dict__ == {"workers": 1, "batch": 3, "nthread": 2}
+    assert plan(3, workers=100000, n_cores=2, memory=16 << 30).workers == 3  # no idle workers, given or not
+    assert plan(1, n_cores=8, memory=16 << 30).workers == 1
     groups = group([{"terrain.seed": s, "run.seed": r} for r in range(3) for s in range(2)], 3)
     assert [[p["terrain.seed"] for p in g] for g in groups] == [[0, 0, 0], [1, 1, 1]]
     assert load_scenario(IRREGULAR, POINTS[0]).run.duration == 2.0

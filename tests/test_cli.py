@@ -112,3 +112,14 @@ def test_output_piped_into_a_closed_reader_is_not_a_traceback():
     err = p.stderr.read().decode()
     p.wait(timeout=60)
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("workers", ["0", "100000"])
+def test_sweep_workers_out_of_range_is_one_line_and_starts_nothing(tmp_path, workers):
+    """--workers beyond MAX_WORKERS_PER_CORE a core (each worker forks the CLI) is refused before
+    any process starts or any output is made."""
+    r = cli("sweep", "paper_seeds", "--workers", workers, "--out", tmp_path / "out", cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--workers" in lines[0] and workers in lines[0]
+    assert not (tmp_path / "out").exists()

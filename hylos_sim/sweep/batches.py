@@ -28,6 +28,7 @@ from ..machine import available_memory, cores
 
 MEM_PER_WORLD = 96 << 20  # bytes a world of a batch needs, about: two MjData (14 MB arena each), logs, model
 MAX_BATCH = 16  # a batch reports when it ends: smaller batches, finer progress and resume
+MAX_WORKERS_PER_CORE = 8  # beyond this many processes a core, --workers is refused (each forks the whole CLI)
 
 
 @dataclass
@@ -50,11 +51,12 @@ def plan(n_points: int, workers: int | None = None, batch: int | None = None, n_
     cores took 6.19 s against 5.98 s with one, medians of 3 within this shared machine's noise,
     docs/benchmarks.md). The points are spread evenly over the workers, at most :data:`MAX_BATCH`
     a batch, and no more worlds at once than the available memory holds (:data:`MEM_PER_WORLD`
-    each).
+    each). ``workers`` given is capped at the number of runs.
     """
     n_cores = n_cores or cores()
     n_points = max(n_points, 1)
-    workers = workers or max(1, min(n_cores, n_points))
+    # given or not, no more workers than runs: an idle worker is a forked process for nothing
+    workers = max(1, min(workers or n_cores, n_points))
     if batch is None:
         batch = min(MAX_BATCH, math.ceil(n_points / workers))
         memory = available_memory() if memory is None else memory
