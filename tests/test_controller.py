@@ -102,3 +102,67 @@ def test_tracking_error_is_eq22():
     err = tracking_error(u, np.array([1.0, 3.0, np.pi / 2 + 0.1]))
     np.testing.assert_allclose(err, [1.0, 0.0, 0.1], atol=1e-12)  # 1 m ahead in the vehicle frame
     assert tracking_error(np.array([0, 0, 3.1]), np.array([0, 0, -3.1]))[2] == pytest.approx(2 * np.pi - 6.2)
+
+
+def test_a_tick_delivers_its_posture_and_heading_rates_through_mujocos_kinematics(params):
+    """The whole tick against MuJoCo: with the wheels at the steering angles the tick solved for and
+    the joints at its rates, the platform twist that keeps every contact point still (mj_jac, least
+    squares over the 12 rows) turns roll, pitch and yaw at the commanded phi_dot, psi_dot (eq. 19)
+    and theta_dot (eq. 23), and moves G in the heading frame at the tracking velocity and zg_dot
+    (eq. 20): the tilt and decoupling matrices' frames, held against the simulator (scaled by the
+    tick's saturation scale)."""
+    import mujoco
+
+    from conftest import set_configuration
+    from hylos_sim.control.kinematics import LEGS, attitude, euler_from_matrix
+    from hylos_sim.plant.model import Indices, build_model
+
+    m = build_model(None, 0.001)
+    d = mujoco.MjData(m)
+    idx = Indices(m)
+    rng = np.random.default_rng(21)
+    col = {j: [m.joint(f"{leg}_{j}").dofadr[0] for leg in LEGS] for j in ("alpha", "beta", "omega")}
+    root = np.arange(idx.root_qvel, idx.root_qvel + 6)
+    jac = np.zeros((3, m.nv))
+    for _ in range(6):
+        phi, psi, theta = rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-1.0, 1.0)
+        a = params.home[:, 0] + rng.uniform(-0.1, 0.1, 4)
+        b = params.home[:, 1] + rng.uniform(-0.1, 0.1, 4)
+        c = controller(params, min_contact_speed=0.0)
+        out = c.step(measure(params, 1.0, phi, psi, x=rng.uniform(-0.05, 0.05), y=rng.uniform(-0.05, 0.05),
+                             theta=theta, alpha=a, beta=b))
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, attitude(theta, psi, phi).ravel())
+        set_configuration(m, d, a, b, out.gamma_target, quat=quat)
+        R = d.xmat[idx.platform].reshape(3, 3)
+        qdot = np.zeros(m.nv)
+        for k, j in enumerate(("alpha", "beta", None, "omega")):
+            if j is not None:
+                qdot[col[j]] = out.targets[:, k]
+        rows = []
+        for i in range(4):
+            point = d.xpos[idx.platform] + R @ out.contacts[i]
+            mujoco.mj_jac(m, d, jac, None, point, idx.wheel_bodies[i])
+            rows.append(jac.copy())
+        J = np.vstack(rows)
+        twist, *_ = np.linalg.lstsq(J[:, root], -J @ qdot, rcond=None)
+        qdot[root] = twist
+        assert np.abs(J @ qdot).max() < 1e-9  # the 12 rows agree: the contacts can stay still
+        h = 1e-6
+        angles = []
+        for sign in (1.0, -1.0):
+            q = d.qpos.copy()
+            mujoco.mj_integratePos(m, q, np.where(np.isin(np.arange(m.nv), root), qdot, 0.0), sign * h)
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, q[idx.root_qpos + 3:idx.root_qpos + 7])
+            angles.append(np.array(euler_from_matrix(mat.reshape(3, 3))))
+        theta_dot, psi_dot, phi_dot = (angles[0] - angles[1]) / (2 * h)
+        kp, kt = c.kp, c.kt
+        p_dot = kp[:3] * (np.array([out.desired.phi, out.desired.psi, out.desired.zg])
+                          - np.array([out.posture.phi, out.posture.psi, out.posture.zg]))
+        vt = kt * out.tracking_error
+        s = out.scale
+        np.testing.assert_allclose([phi_dot, psi_dot, theta_dot], s * np.array([p_dot[0], p_dot[1], vt[2]]), atol=1e-7)
+        heading = attitude(theta, 0.0, 0.0)
+        np.testing.assert_allclose(heading.T @ twist[:3], s * np.array([vt[0], vt[1], p_dot[2]]), atol=1e-9)
+        assert abs(p_dot[0]) + abs(p_dot[1]) > 0.05 and abs(vt[0]) + abs(vt[1]) > 0.01
