@@ -171,10 +171,15 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "received.rrd"
+    def ctrl_c_works():  # in the child: SIGINT at its default and not blocked, whatever this process holds
+        signal.pthread_sigmask(signal.SIG_SETMASK, [])
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     # its own process group, stopped as a terminal's Ctrl-C stops it: SIGINT to the group reaches
     # the server binary itself, not only the Python launcher in front of it
     server = subprocess.Popen([_rerun_cli(), "--save", str(out), "--port", str(port), "--bind", "127.0.0.1"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                              preexec_fn=ctrl_c_works)
     try:
         deadline = time.time() + 60
         while time.time() < deadline:  # wait until it listens
