@@ -290,19 +290,18 @@ def cmd_sweep(args) -> int:
         elif done == n or done % max(1, n // 10) == 0:
             print(_bar(done, n, state["failed"], state["start"]).lstrip("\r"), file=sys.stderr, flush=True)
 
+    interrupted = False
     try:
         rows = runner.execute(executor, progress, batch=how.batch, nthread=how.nthread)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the finished runs are in runs.jsonl already
         from .signals import exit_code
 
+        interrupted = True
         print(f"\nhylos-sim: sweep interrupted; finished runs are kept in {runner.log_path}: run it again to resume",
               file=sys.stderr)
         return exit_code(exc)
     finally:
-        try:
-            executor.shutdown(wait=False)
-        finally:
-            close()
+        close(abort=interrupted)  # interrupted: the running batches are stopped, not waited for
     if not args.quiet and tty:
         print(file=sys.stderr)
     written = sw.write_results(rows, out, csv=args.csv)

@@ -602,3 +602,32 @@ def test_3_a_recording_on_a_full_disk_is_not_moved_over_the_old_one(tmp_path, mo
     assert out.output_error is not None and "the disk is full" in out.output_error
     assert old.read_bytes() == b"old recording"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.rrd"]  # no temporary left
+
+
+def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_finished_runs(tmp_path):
+    """SIGINT while the workers run: the batches not started are dropped and the running ones
+    stopped, so the CLI exits within seconds (130) instead of computing the rest unseen; the
+    finished runs are in runs.jsonl, and a resume does only the others."""
+    spec = tmp_path / "long.toml"
+    spec.write_text(f'[sweep]\nname = "long"\nscenario = "{FLAT}"\nmode = "grid"\n[fixed]\n"run.duration" = 10.0\n'
+                    '[vary]\n"run.seed" = { range = [0, 40] }\n')
+    log = tmp_path / "out" / "runs.jsonl"
+
+    def ctrl_c_works():
+        signal.pthread_sigmask(signal.SIG_SETMASK, [])
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "sweep", str(spec), "--out", str(tmp_path / "out"),
+                          "--workers", "2", "--batch", "1", "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_works, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (log.exists() and log.read_text().count("\n") >= 2):
+        time.sleep(0.05)
+    assert log.exists(), "no run finished"
+    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: to the CLI and its workers
+    t0 = time.time()
+    out, err = p.communicate(timeout=60)
+    assert time.time() - t0 < 15.0, err
+    assert p.returncode == 130 and "sweep interrupted" in err and "Traceback" not in err, err
+    done = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    assert 2 <= len(done) < 40 and len({d["run_id"] for d in done}) == len(done)

@@ -133,6 +133,16 @@ def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nth
     return rows
 
 
+def _quiet_worker() -> None:
+    """A worker process leaves Ctrl-C to the CLI, which stops it (``close(abort=True)``), and dies
+    without a traceback when stopped: SIGINT ignored (a terminal sends it to the whole process
+    group), SIGTERM at its default (the CLI's handler, inherited by the fork, would raise)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def local_pool(workers: int):
     """Worker processes on this machine, forked from this one (no cluster to start, no imports to
     repeat): a ``concurrent.futures`` executor and its close function. Where fork is not available,
@@ -141,5 +151,19 @@ def local_pool(workers: int):
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-    return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_quiet_worker)
+
+    def close(abort: bool = False) -> None:
+        """Wait for the workers; ``abort`` (Ctrl-C): drop the batches not started and stop the
+        running ones at once (their runs are not in runs.jsonl, so a resume does them again)."""
+        if not abort:
+            ex.shutdown(wait=True, cancel_futures=True)
+            return
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(5.0)
+
+    return ex, close

@@ -310,7 +310,13 @@ def remote_executor(address: str, timeout: float = CONNECT_TIMEOUT):
     worker.join(timeout + 2.0)
     if "client" in box:
         client = box["client"]
-        return client.get_executor(pure=False), client.close
+        executor = client.get_executor(pure=False)
+
+        def close(abort: bool = False) -> None:
+            executor.shutdown(wait=False)  # the futures not done are cancelled on the cluster
+            client.close()
+
+        return executor, close
     why = box.get("error")
     why = f"{type(why).__name__}: {str(why).splitlines()[0] if str(why) else ''}" if why is not None else f"no answer within {timeout:g} s"
     raise HylosError(f"--address {address}: no Dask scheduler answered ({why})")
