@@ -111,6 +111,8 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
         raise ConfigError(source, "terrain.name", f"no terrain definition {name!r} in {TERRAIN_DIR}")
     named = read_toml(path)
     named = named.get("terrain", named)
+    if not isinstance(named, dict):
+        raise ConfigError(str(path), "terrain", f"must be a table of the terrain's keys (got {named!r})")
     if "name" in named:
         raise ConfigError(str(path), "name", "a terrain definition cannot name another one")
     if isinstance(named.get("file"), str) and not Path(named["file"]).is_absolute():

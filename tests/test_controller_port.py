@@ -165,3 +165,23 @@ def test_options_for_the_papers_controller_are_refused_when_it_is_built(tmp_path
         Simulation(sc)
     r = cli("run", SCENARIO_DIR / "flat_line.toml", "--set", "controller.options={gain = 1}", "--no-rrd", cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "controller.options" in r.stderr
+
+
+@pytest.mark.parametrize("where, code, words", [
+    ("import", 2, "cannot import module 'exits': SystemExit: 0"),
+    ("init", 2, "could not be built: SystemExit: 0"),
+    ("step", 3, "the controller raised SystemExit"),
+])
+def test_a_controller_that_calls_sys_exit_is_an_error_not_a_clean_exit(tmp_path, where, code, words):
+    """sys.exit(0) in the user's module, __init__ or step() ends the command with an error line and
+    its exit code, not a silent exit 0 without metrics."""
+    (tmp_path / "exits.py").write_text(
+        "import sys\nimport numpy as np\n"
+        + ("sys.exit(0)\n" if where == "import" else "")
+        + "class C:\n    def __init__(self, context):\n"
+        + ("        sys.exit(0)\n" if where == "init" else "        pass\n")
+        + "    def step(self, m):\n"
+        + ("        sys.exit(0)\n" if where == "step" else "        return np.zeros((4, 4))\n"))
+    r = cli("run", SCENARIO, "--set", "controller.class=exits:C", "--set", f"controller.search_path={tmp_path}",
+            "--set", "run.duration=0.5", "--no-rrd", "--quiet", cwd=tmp_path)
+    assert r.returncode == code and "Traceback" not in r.stderr and words in r.stderr, r.stderr

@@ -142,3 +142,12 @@ def test_a_named_heightmap_resolves_its_file_beside_the_definition(tmp_path):
     assert sc.terrain.kind == "heightmap" and Path(sc.terrain.file) == (TERRAIN_DIR / "hill.npy").resolve()
     sim = Simulation(sc)
     assert sim.terrain.height(0.5, 0.4) == pytest.approx(0.25, abs=0.01)  # the hill's top
+
+
+@pytest.mark.parametrize("body", ["terrain = 5", "terrain = [1, 2]"])
+def test_a_terrain_definition_that_is_not_a_table_names_its_file(tmp_path, body):
+    (tmp_path / "bad.toml").write_text(body + "\n")
+    sc = tmp_path / "s.toml"
+    sc.write_text((SCENARIO_DIR / "flat_line.toml").read_text())
+    with pytest.raises(ConfigError, match=r"bad\.toml: terrain: must be a table"):
+        load_scenario(sc, {"terrain.name": "bad.toml"})

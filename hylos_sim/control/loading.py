@@ -70,7 +70,7 @@ def load_controller_class(name: str, source: str = "", search_dir: str | Path | 
         sys.path.append(str(search_dir))
     try:
         obj: Any = importlib.import_module(module_name)
-    except Exception as exc:  # the user's module failed to import: say why, in one line
+    except (Exception, SystemExit) as exc:  # the user's module failed to import (or exited): say why, in one line
         raise ConfigError(source, key, f"cannot import module {module_name!r}: {type(exc).__name__}: {exc}") from None
     for part in attr.split("."):
         obj = getattr(obj, part, None)
@@ -94,5 +94,5 @@ def build_controller(cfg: ControllerConfig, context_args: dict, source: str = ""
         return cls(context)
     except ConfigError:
         raise
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # a sys.exit() in the user's __init__ is an error, not an exit
         raise ConfigError(source, "controller", f"{cfg.cls} could not be built: {type(exc).__name__}: {exc}") from None

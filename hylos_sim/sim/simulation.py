@@ -289,7 +289,7 @@ class Simulation:
             return as_output(self.controller.step(meas), self._controller_name)
         except ControllerOutputError as exc:
             raise ControllerError(str(exc), t) from None
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # sys.exit() in step() stops the run as a raise does
             where = traceback.extract_tb(exc.__traceback__)[-1]
             raise ControllerError(f"the controller raised {type(exc).__name__}: {exc} "
                                   f"({Path(where.filename).name}:{where.lineno})", t) from exc
