@@ -417,6 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         install()  # SIGTERM as Ctrl-C
         args = build_parser().parse_args(argv)
+        _refuse_empty(args)
         if args.command in SIMULATING:
             _import_mujoco_without_opengl()
         return args.func(args)
@@ -438,6 +439,14 @@ def main(argv: list[str] | None = None) -> int:
         where = f" {exc.filename}" if exc.filename else ""
         print(f"hylos-sim: error:{where} {exc.strerror or exc}", file=sys.stderr)
         return 2
+
+
+def _refuse_empty(args) -> None:
+    """An option given an empty value (``--json ''``) is an error, not the option left out."""
+    for name, value in vars(args).items():
+        if isinstance(value, str) and value == "" and name not in ("command", "func"):
+            where = name if name in ("scenario", "recording", "sweep") else f"--{name.replace('_', '-')}"
+            raise HylosError(f"{where}: must not be empty")
 
 
 def _stopped_by(interrupt: KeyboardInterrupt, code: int) -> int:

@@ -123,3 +123,17 @@ def test_sweep_workers_out_of_range_is_one_line_and_starts_nothing(tmp_path, wor
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--workers" in lines[0] and workers in lines[0]
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args, where", [
+    (["run", FLAT, "--no-rrd", "--json", ""], "--json"),
+    (["run", FLAT, "--no-rrd", "--video", ""], "--video"),
+    (["run", FLAT, "--no-rrd", "--connect", ""], "--connect"),
+    (["run", ""], "scenario"),
+    (["sweep", "paper_seeds", "--address", ""], "--address"),
+])
+def test_an_empty_option_value_is_refused_not_ignored(tmp_path, args, where):
+    r = cli(*args, cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines() == [f"hylos-sim: error: {where}: must not be empty"]
+    assert list(tmp_path.iterdir()) == []
