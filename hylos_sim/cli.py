@@ -13,6 +13,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from .config import parse_override, read_toml
 from .errors import ConfigError, HylosError
@@ -111,6 +112,8 @@ def cmd_run(args) -> int:
         check_output(args.json, "--json")
     if args.video:
         check_output(args.video, "--video")
+    _check_distinct([("--rrd", rrd), ("--json", args.json), ("--video", args.video)],
+                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd)])
     _check_viewer(args)
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
     controller = "" if sc.controller.is_paper else f", controller {sc.controller.cls}"
@@ -179,6 +182,8 @@ def cmd_inspect(args) -> int:
             raise HylosError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg (got {Path(args.plot).suffix or 'no suffix'!r})")
     if args.video:
         check_output(args.video, "--video")
+    _check_distinct([("--json", args.json), ("--plot", args.plot), ("--video", args.video)],
+                    [("the recording", args.recording), ("--compare", args.compare)])
     with RecordingReader(args.recording) as rec:
         info = summary(rec)
         out = inspect_report(info, rec.scenario)
@@ -441,12 +446,30 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def _check_distinct(outputs: list[tuple[str, Any]], inputs: list[tuple[str, Any]]) -> None:
+    """No two outputs on one file and no output on an input file (the later write would destroy the
+    other), checked before the run; ``-`` (stdout) and options not given are left out."""
+    seen: dict[str, str] = {}
+    for flag, path in inputs:
+        if path and Path(path).is_file():
+            seen[os.path.realpath(path)] = flag
+    for flag, path in outputs:
+        if path is None or str(path) == "-":
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            other = seen[key]
+            input_ = other in dict(inputs)
+            raise HylosError(f"{flag} {path}: the same file as {other}" + ("; it would be overwritten" if input_ else ""))
+        seen[key] = flag
+
+
 def _refuse_empty(args) -> None:
     """An option given an empty value (``--json ''``) is an error, not the option left out."""
     for name, value in vars(args).items():
         if isinstance(value, str) and value == "" and name not in ("command", "func"):
             where = name if name in ("scenario", "recording", "sweep") else f"--{name.replace('_', '-')}"
-            raise HylosError(f"{where}: must not be empty")
+            raise HylosError(f"{where} '': is empty")
 
 
 def _stopped_by(interrupt: KeyboardInterrupt, code: int) -> int:

@@ -135,5 +135,28 @@ def test_sweep_workers_out_of_range_is_one_line_and_starts_nothing(tmp_path, wor
 def test_an_empty_option_value_is_refused_not_ignored(tmp_path, args, where):
     r = cli(*args, cwd=tmp_path, timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert r.stderr.strip().splitlines() == [f"hylos-sim: error: {where}: must not be empty"]
+    assert r.stderr.strip().splitlines() == [f"hylos-sim: error: {where} '': is empty"]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_on_one_file_or_on_an_input_are_refused_before_the_run(tmp_path):
+    """Two outputs on one path, or an output on the scenario or recording being read, would destroy
+    one of them: refused in one line, every file left as it was."""
+    sc = tmp_path / "s.toml"
+    sc.write_text(FLAT.read_text())
+    assert cli("run", sc, "--set", "run.duration=0.3", "--rrd", tmp_path / "a.rrd", "--quiet", cwd=tmp_path).returncode in (0, 1)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    cases = [
+        (["run", sc, "--rrd", sc], "--rrd", "the scenario"),
+        (["run", sc, "--rrd", "x.out", "--json", "x.out"], "--json", "--rrd"),
+        (["run", sc, "--no-rrd", "--json", sc], "--json", "the scenario"),
+        (["run", "--from-rrd", "a.rrd", "--json", "a.rrd"], "--json", "--from-rrd"),
+        (["inspect", "a.rrd", "--json", "a.rrd"], "--json", "the recording"),
+        (["inspect", "a.rrd", "--compare", "a.rrd", "--video", "a.rrd"], "--video", "--compare"),
+    ]
+    for args, flag, other in cases:
+        r = cli(*args, cwd=tmp_path, timeout=60)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        (line,) = r.stderr.strip().splitlines()
+        assert line.startswith(f"hylos-sim: error: {flag} ") and f"the same file as {other}" in line, line
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
