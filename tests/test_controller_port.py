@@ -185,3 +185,30 @@ def test_a_controller_that_calls_sys_exit_is_an_error_not_a_clean_exit(tmp_path,
     r = cli("run", SCENARIO, "--set", "controller.class=exits:C", "--set", f"controller.search_path={tmp_path}",
             "--set", "run.duration=0.5", "--no-rrd", "--quiet", cwd=tmp_path)
     assert r.returncode == code and "Traceback" not in r.stderr and words in r.stderr, r.stderr
+
+
+class Diag(Broken):
+    diag = None
+
+    def step(self, m):
+        return ControlOutput(np.zeros((4, 4)), self.diag(m))
+
+
+@pytest.mark.parametrize("diag, words", [
+    (lambda m: {"x": "notanumber"}, "'x' is not a number"),
+    (lambda m: [1.0, 2.0], "must be a dict"),
+    (lambda m: {1: 1.0}, "names must be non-empty strings"),
+    (lambda m: {"time": 1.0}, "has the name of a tick log column"),
+    (lambda m: {"x": np.zeros(3 if m.time < 2.0 else 4)}, "'x' changed its shape"),
+    (lambda m: {"x": 1.0} if m.time < 4.05 else {}, "'x' changed its shape or kind, or went missing"),
+])
+def test_diagnostics_the_log_cannot_keep_stop_the_run_as_the_controllers_fault(diag, words):
+    """A controller's diagnostics that are not a dict of names to numbers, or that change shape or
+    go missing later (found when the tick log writes its batch, or at the run's end), stop the run
+    with a ControllerError naming the diagnostic: a status and metrics, not a traceback."""
+    sc = load_scenario(SCENARIO_DIR / "flat_line.toml", {"run.duration": 4.2})
+    c = Diag(None)
+    c.diag = diag
+    out = run_scenario(Simulation(sc, controller=c))
+    assert out.exit_code == 3 and words in out.error, out.error
+    assert out.result is not None and "pitch_error_max_deg" in out.result.metrics

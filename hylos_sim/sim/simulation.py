@@ -261,7 +261,10 @@ class Simulation:
         self._tick_start = start = d.time
         meas = self.sensors.read(d, self.idx)
         out = self._control(meas, start)
-        self.ticks.append(meas, out)
+        try:
+            self.ticks.append(meas, out)
+        except ValueError as exc:  # diagnostics the tick log cannot keep: the controller's output is at fault
+            raise ControllerError(str(exc), start) from None
         self.targets = out.targets.ravel()
         return True
 
@@ -293,6 +296,13 @@ class Simulation:
             where = traceback.extract_tb(exc.__traceback__)[-1]
             raise ControllerError(f"the controller raised {type(exc).__name__}: {exc} "
                                   f"({Path(where.filename).name}:{where.lineno})", t) from exc
+
+    def flush_ticks(self) -> None:
+        """Write the tick log's waiting rows; diagnostics it cannot keep stop the run as a ControllerError."""
+        try:
+            self.ticks.array("time")
+        except ValueError as exc:
+            raise ControllerError(str(exc), self.time) from None
 
     def _check_warnings(self, t_end: float) -> None:
         """Stop on MuJoCo's instability warnings.
@@ -335,6 +345,7 @@ class Simulation:
             while self.step_control():
                 if on_tick is not None:
                     on_tick(self)
+            self.flush_ticks()
         except SimulationError as exc:
             error = exc
         wall = _time.perf_counter() - start

@@ -35,10 +35,21 @@ class TickLog(ColumnLog):
         self._keep((meas.time, (meas.phi, meas.psi), (meas.x, meas.y, meas.theta), out.targets, out.diagnostics), 1)
 
     def _add_diagnostics(self, diag) -> None:
-        self.diagnostics = tuple(diag)
-        for name in self.diagnostics:
+        """The diagnostics' columns, from the first tick's: a dict of names to numbers or arrays."""
+        if not isinstance(diag, dict):
+            raise ValueError(f"controller diagnostics must be a dict of name -> number or array (got {type(diag).__name__})")
+        for name, value in diag.items():
+            if not isinstance(name, str) or not name:
+                raise ValueError(f"controller diagnostic names must be non-empty strings (got {name!r})")
             if name in self.SHAPES:
                 raise ValueError(f"controller diagnostic {name!r} has the name of a tick log column")
+            try:
+                np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"controller diagnostic {name!r} is not a number or an array of numbers "
+                                 f"(got {type(value).__name__})") from None
+        self.diagnostics = tuple(diag)
+        for name in self.diagnostics:
             self._shapes[name] = np.shape(diag[name])
             self._arrays[name] = np.zeros((self.capacity,) + self._shapes[name])
 
@@ -51,8 +62,9 @@ class TickLog(ColumnLog):
         for name in self.diagnostics or ():
             try:
                 arr[name][a:b] = [row[4][name] for row in batch]
-            except (KeyError, ValueError) as exc:
-                raise ValueError(f"controller diagnostic {name!r} changed its shape or went missing: {exc}") from None
+            except (KeyError, ValueError, TypeError, IndexError) as exc:
+                raise ValueError(f"controller diagnostic {name!r} changed its shape or kind, or went missing: "
+                                 f"{type(exc).__name__}: {exc}") from None
 
     time = column("time")
     measured = column("measured", "(phi, psi) read by the inclinometer")
