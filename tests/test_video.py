@@ -191,3 +191,21 @@ def test_run_video_without_gl_fails_before_the_run_in_one_line(tmp_path):
     assert lines[-1].startswith("hylos-sim: error: no OpenGL backend") and "Traceback" not in proc.stderr
     assert "simulated" not in proc.stdout  # refused before the run
     assert (tmp_path / "old.mp4").read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["old.mp4"]
+
+
+def test_a_video_that_cannot_be_finished_keeps_the_runs_results(tmp_path, monkeypatch):
+    """The video's file fails as it is finished (a full disk): the run's metrics and status are
+    kept and the error names --video; no file or temporary is left."""
+    import errno
+
+    from hylos_sim.sim.run import run_scenario
+
+    def full(self):
+        self._cleanup()
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(VideoWriter, "close", full)
+    out = run_scenario(Simulation(load_scenario(FLAT, {"run.duration": 1.0})), video=tmp_path / "v.mp4")
+    assert out.status == "complete" and out.result.metrics["sim_time_s"] == pytest.approx(1.0)
+    assert out.output_error.startswith(f"--video {tmp_path / 'v.mp4'}: not written: No space left on device")
+    assert list(tmp_path.iterdir()) == []

@@ -30,7 +30,7 @@ class RunOutcome:
     interrupted: bool = False
     wall: float = 0.0  # s of wall time, start to end
     interrupt_code: int = EXIT_INTERRUPTED  # 130 Ctrl-C, 143 SIGTERM
-    output_error: str | None = None  # the recording could not be written (disk full, ...)
+    output_error: str | None = None  # the recording or the video could not be written (disk full, ...)
 
     @cached_property
     def failures(self) -> list[BoundFailure]:
@@ -128,6 +128,12 @@ def _run(sim: Simulation, recorder, film, on_tick) -> RunOutcome:
             written = recorder.close(status)
         except HylosError as exc:  # the results are kept and reported; the recording is not
             output_error = str(exc)
-    filmed = film.close()["path"] if film is not None else None
+    filmed = None
+    if film is not None:
+        try:
+            filmed = film.close()["path"]
+        except Exception as exc:  # a full disk, say: the results are kept and reported; the video is not
+            why = f"--video {film.video.path}: not written: {getattr(exc, 'strerror', None) or exc}"
+            output_error = why if output_error is None else f"{output_error}; {why}"
     return RunOutcome(result, recording=written, video=filmed, status=status, interrupted=interrupted,
                       wall=time.perf_counter() - start, interrupt_code=code, output_error=output_error)
