@@ -350,10 +350,17 @@ def _version_line() -> str:
     return f"hylos-sim {v.pop('hylos_sim')} (" + ", ".join(f"{k} {x}" for k, x in v.items()) + ")"
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line, naming the command's --help, rather than argparse's usage block."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hylos-sim", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="hylos-sim", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=_version_line())
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="run a scenario, print its metrics, write a recording")
     run.add_argument("scenario", nargs="?", help="scenario TOML file, or a shipped scenario's name (see `hylos-sim list`)")
     run.add_argument("--from-rrd", metavar="RUN.rrd", help="run again the scenario a recording carries (same metrics)")

@@ -160,3 +160,18 @@ def test_outputs_on_one_file_or_on_an_input_are_refused_before_the_run(tmp_path)
         (line,) = r.stderr.strip().splitlines()
         assert line.startswith(f"hylos-sim: error: {flag} ") and f"the same file as {other}" in line, line
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+@pytest.mark.parametrize("args, words", [
+    (["sweep", "paper_seeds", "--workers", "abc"], "invalid int value: 'abc'"),
+    (["nope"], "invalid choice: 'nope'"),
+    (["run", FLAT, "--rrd", "a.rrd", "--no-rrd"], "not allowed with argument"),
+    (["run", FLAT, "--bogus"], "unrecognized arguments: --bogus"),
+    ([], "required: command"),
+])
+def test_usage_errors_are_one_line_naming_the_help(tmp_path, args, words):
+    r = cli(*args, cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "usage:" not in r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    assert words in line and line.endswith("--help)"), line
+    assert list(tmp_path.iterdir()) == []
