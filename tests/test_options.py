@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hylos_sim import Simulation
+from hylos_sim import Simulation, load_scenario
 from hylos_sim.control.kinematics import LEGS
 from hylos_sim.scenario import SCENARIO_DIR
 
@@ -54,3 +54,19 @@ def test_per_wheel_force_direction_is_not_the_normal_under_static_friction():
     normal, so the force direction alone cannot give the contact angle (see the README)."""
     to_true, to_vertical = _normals_on_side_slope("per_wheel")
     assert np.all(to_vertical < 8.0) and np.all(to_true > 8.0), (to_true, to_vertical)
+
+
+@pytest.mark.parametrize("over, key", [
+    ({"sensors.force.enabled": False}, "controller.levelling"),
+    ({"sensors.force.enabled": False, "controller.levelling": "off", "controller.desired_posture": "force_balance",
+      "controller.force_source": "sensors"}, "controller.force_source"),
+])
+def test_reading_force_sensors_that_are_off_is_refused_before_the_run(over, key):
+    """paper_slopes reads the wheel force sensors; with them off it is a config error naming the
+    key, at build time, not a stop at the first tick. From the servos' torques it runs."""
+    from hylos_sim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"paper_slopes\.toml: {key}: 'sensors' reads the wheel force sensors"):
+        Simulation(load_scenario(SCENARIO_DIR / "paper_slopes.toml", over))
+    ok = {**over, "controller.levelling": "torques", "controller.force_source": "auto", "run.duration": 0.3}
+    assert Simulation(load_scenario(SCENARIO_DIR / "paper_slopes.toml", ok)).run().ok

@@ -144,6 +144,20 @@ def check_placement(sc: Scenario, terrain):
     return path
 
 
+def _check_force_sensing(sc: Scenario) -> None:
+    """The paper's controller told to read the wheel force sensors needs them enabled: refused
+    before the run, not at its first tick."""
+    ctl = sc.controller
+    if not ctl.is_paper or sc.sensors.force.enabled:
+        return
+    if ctl.levelling == "sensors":
+        raise ConfigError(sc.source, "controller.levelling", "'sensors' reads the wheel force sensors: set "
+                          "sensors.force.enabled = true, or levelling = 'torques' (the servos' torques) or 'off'")
+    if ctl.desired_posture == "force_balance" and ctl.levelling == "off" and ctl.force_source == "sensors":
+        raise ConfigError(sc.source, "controller.force_source", "'sensors' reads the wheel force sensors: set "
+                          "sensors.force.enabled = true, or force_source = 'torques' or 'auto'")
+
+
 class ControllerError(SimulationError):
     """The controller raised, or returned targets that are not (4, 4); the run stops there."""
 
@@ -181,6 +195,8 @@ class Simulation:
         rng = np.random.default_rng(run.seed)
         self.sensors = SensorSuite(self.model, sc.sensors, 1.0 / run.sample_rate, rng)
         context = {"params": self.params, "path": self.path, "dt": 1.0 / run.control_rate}
+        if controller is None:
+            _check_force_sensing(sc)
         if controller is None or isinstance(controller, type):
             self.controller = build_controller(sc.controller, context, sc.source, sc.controller_search_dir, controller)
         else:
