@@ -631,3 +631,12 @@ def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_finished_runs(tmp_path):
     assert p.returncode == 130 and "sweep interrupted" in err and "Traceback" not in err, err
     done = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     assert 2 <= len(done) < 40 and len({d["run_id"] for d in done}) == len(done)
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs Linux's /dev/full")
+def test_a_recording_device_that_is_full_is_an_error_naming_rrd(tmp_path):
+    """--rrd on a device that refuses the first write (the sink writes its header at once): exit 2
+    and an error naming --rrd, not Rerun's RuntimeError traceback."""
+    r = cli("run", FLAT, *SHORT, "--rrd", "/dev/full", cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "hylos-sim: error: --rrd /dev/full: cannot be written: No space left on device" in r.stderr

@@ -22,6 +22,7 @@ import rerun as rr
 from ..version import versions  # noqa: F401 (versions: re-exported for callers)
 from .blueprint import default_blueprint
 from ..config import dumps_toml
+from ..files import OutputError
 from .telemetry import Telemetry
 
 APP_ID = "hylos_sim"
@@ -71,7 +72,13 @@ class Recorder:
             sinks.append(rr.GrpcSink())
         if connect:
             sinks.append(rr.GrpcSink(connect))
-        self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene))
+        try:
+            self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene))
+        except RuntimeError as exc:  # the file sink writes its header at once: a full disk, a device that refuses it
+            if self.tmp is None:
+                raise
+            why = str(exc).split("Failed to write: ")[-1]
+            raise OutputError("--rrd", self._target, f"cannot be written: {why}") from None
         self.flush_period = min(scenario.recording.flush_period, 1.0) if (spawn or connect) else scenario.recording.flush_period
         self._last_flush = 0.0
         self.rec.log("/meta/scenario", rr.TextDocument(dumps_toml(scenario.as_run()), media_type="text/plain"), static=True)
@@ -112,8 +119,6 @@ class Recorder:
                 if self.tmp is None or self._direct:
                     return self.path if self.tmp is not None else None
                 if not self.tmp.exists() or self.tmp.stat().st_size == 0:
-                    from ..files import OutputError
-
                     raise OutputError("--rrd", self.path, "the recording could not be written")
                 if _free_bytes(self.tmp.parent) < DISK_FULL_MARGIN:  # the sink's writer reports nothing back:
                     from ..files import OutputError  # a disk (nearly) full after the flush may have cut the file
