@@ -263,7 +263,13 @@ def cmd_sweep(args) -> int:
         _probe(args.address, "--address", 8786)
     if args.plot:
         check_output(args.plot, "--plot")
-    check_output(out / "runs.jsonl", "--out", create_parent=True)  # last: it creates the folder
+    check_output(out / "runs.jsonl", "--out", create_parent=True)  # it creates the folder
+    # the results' files, checked now rather than after the runs
+    check_output(out / "results.parquet", "--out")
+    if args.csv:
+        check_output(out / "results.csv", "--csv")
+    if args.rrd and (out / "rrd").exists() and not (out / "rrd").is_dir():
+        raise HylosError(f"--rrd: {out / 'rrd'} is a file, not a folder for the recordings")
     if args.fresh and (out / "runs.jsonl").exists():
         (out / "runs.jsonl").unlink()
     runner = sw.SweepRun(spec, out, rrd=args.rrd)

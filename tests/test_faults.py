@@ -640,3 +640,19 @@ def test_a_recording_device_that_is_full_is_an_error_naming_rrd(tmp_path):
     r = cli("run", FLAT, *SHORT, "--rrd", "/dev/full", cwd=tmp_path)
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "hylos-sim: error: --rrd /dev/full: cannot be written: No space left on device" in r.stderr
+
+
+def test_a_sweeps_result_paths_are_checked_before_its_runs(tmp_path):
+    """results.parquet a folder, or rrd/ a file, is refused before any run (runs.jsonl stays empty),
+    naming the option; before, every run was done first."""
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'[sweep]\nname = "s"\nscenario = "{FLAT}"\nmode = "grid"\n'
+                    '[vary]\n"run.seed" = [0, 1]\n')
+    (tmp_path / "a" / "results.parquet").mkdir(parents=True)
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "rrd").write_text("")
+    for out, extra, words in (("a", [], "--out"), ("b", ["--rrd"], "--rrd")):
+        r = cli("sweep", spec, "--out", tmp_path / out, "--quiet", *extra, cwd=tmp_path, timeout=60)
+        assert r.returncode == 2 and words in error_line(r.stderr), r.stderr
+        log = tmp_path / out / "runs.jsonl"
+        assert not log.exists() or log.read_text() == ""
