@@ -656,3 +656,28 @@ def test_a_sweeps_result_paths_are_checked_before_its_runs(tmp_path):
         assert r.returncode == 2 and words in error_line(r.stderr), r.stderr
         log = tmp_path / out / "runs.jsonl"
         assert not log.exists() or log.read_text() == ""
+
+
+def test_a_recording_whose_flush_fails_keeps_the_old_file_and_the_results(tmp_path, monkeypatch, capsys):
+    """Rerun's file flush failing or timing out (a full disk; it is bounded by FILE_FLUSH_TIMEOUT):
+    an error naming --rrd, the metrics still printed, the recording that was there kept, no
+    temporary left behind."""
+    import rerun as rr
+
+    import hylos_sim.record.recording as recording
+
+    seen = []
+
+    def flush(self, *, timeout_sec=1e38):
+        seen.append(timeout_sec)
+        raise RuntimeError("File-writer thread shut down prematurely")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", flush)
+    (tmp_path / "keep.rrd").write_bytes(b"old")
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", str(FLAT), *SHORT, "--rrd", "keep.rrd"])
+    out, err = capsys.readouterr()
+    assert code == 2 and seen == [recording.FILE_FLUSH_TIMEOUT]
+    assert "--rrd keep.rrd: the recording could not be written (File-writer thread shut down prematurely)" in err
+    assert "pitch_error_max_deg" in out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.rrd"] and (tmp_path / "keep.rrd").read_bytes() == b"old"

@@ -27,6 +27,7 @@ from .telemetry import Telemetry
 
 APP_ID = "hylos_sim"
 NETWORK_FLUSH_TIMEOUT = 10.0  # s: the longest a close waits for a viewer
+FILE_FLUSH_TIMEOUT = 120.0  # s: the longest a close waits for the file (a full disk never lets it finish)
 DISK_FULL_MARGIN = 1 << 20  # bytes: less free space than this after the flush, and the recording is not trusted
 
 
@@ -111,7 +112,12 @@ class Recorder:
                     if self.network:
                         self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT)
                     else:
-                        self.rec.flush()
+                        try:
+                            self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)
+                        except RuntimeError as exc:
+                            # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
+                            raise OutputError("--rrd", self.path, f"the recording could not be written "
+                                              f"({str(exc).splitlines()[0]}); the file that was there is kept") from None
                 except RuntimeError as exc:  # the viewer: unreachable or too slow
                     print(f"hylos-sim: warning: the viewer did not take the recording: {str(exc).splitlines()[0]}",
                           file=sys.stderr)
@@ -121,8 +127,7 @@ class Recorder:
                 if not self.tmp.exists() or self.tmp.stat().st_size == 0:
                     raise OutputError("--rrd", self.path, "the recording could not be written")
                 if _free_bytes(self.tmp.parent) < DISK_FULL_MARGIN:  # the sink's writer reports nothing back:
-                    from ..files import OutputError  # a disk (nearly) full after the flush may have cut the file
-
+                    # a disk (nearly) full after the flush may have cut the file
                     raise OutputError("--rrd", self.path, "the disk is full: the recording may be incomplete, and "
                                       "the file that was there is kept")
                 try:
@@ -132,8 +137,6 @@ class Recorder:
                         os.chmod(self.tmp, 0o644)
                     os.replace(self.tmp, self._target)
                 except OSError as exc:
-                    from ..files import OutputError
-
                     raise OutputError("--rrd", self.path, exc.strerror or str(exc)) from None
                 return self.path
             finally:
