@@ -620,13 +620,18 @@ def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_finished_runs(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "sweep", str(spec), "--out", str(tmp_path / "out"),
                           "--workers", "2", "--batch", "1", "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_works, start_new_session=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and not (log.exists() and log.read_text().count("\n") >= 2):
-        time.sleep(0.05)
-    assert log.exists(), "no run finished"
-    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: to the CLI and its workers
-    t0 = time.time()
-    out, err = p.communicate(timeout=60)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (log.exists() and log.read_text().count("\n") >= 2):
+            time.sleep(0.05)
+        assert log.exists(), "no run finished"
+        os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: to the CLI and its workers
+        t0 = time.time()
+        out, err = p.communicate(timeout=60)
+    finally:  # a sweep that outlives the test is not left running
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
     assert time.time() - t0 < 15.0, err
     assert p.returncode == 130 and "sweep interrupted" in err and "Traceback" not in err, err
     done = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]

@@ -165,5 +165,8 @@ def local_pool(workers: int):
             proc.terminate()
         for proc in procs:
             proc.join(5.0)
+            if proc.is_alive():  # a worker that outlived SIGTERM would keep the pool's manager waiting
+                proc.kill()
+                proc.join(5.0)
 
     return ex, close
