@@ -100,8 +100,6 @@ def cmd_run(args) -> int:
     from .files import check_output
 
     sc = sim.scenario
-    if args.rrd == "":
-        check_output("", "--rrd")
     rrd = None if args.no_rrd else Path(args.rrd or f"{sc.name}.rrd")
     if rrd is not None and args.from_rrd and rrd.resolve() == Path(args.from_rrd).resolve():
         rrd = rrd.with_name(f"{rrd.stem}-rerun.rrd")  # never write over the recording being replayed

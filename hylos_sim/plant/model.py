@@ -190,12 +190,20 @@ def robot_params(m: mujoco.MjModel) -> RobotParams:
     )
 
 
+def suspension_joints(m: mujoco.MjModel) -> list:
+    """The legs' suspension slides, leg after leg; none when the model has none (``set_compliance``
+    on a spec removes them)."""
+    try:
+        return [m.joint(SUSPENSION.format(leg=leg)) for leg in LEGS]
+    except KeyError:
+        return []
+
+
 def suspension(m: mujoco.MjModel) -> tuple[float, float]:
     """The legs' suspension slides' stiffness (N/m) and damping (N s/m), the same on every leg;
     (0, 0) for rigid legs (no slides, or slides locked by :func:`set_compliance`)."""
-    try:
-        joints = [m.joint(SUSPENSION.format(leg=leg)) for leg in LEGS]
-    except KeyError:
+    joints = suspension_joints(m)
+    if not joints:
         return 0.0, 0.0
     pairs = {(float(m.jnt_stiffness[j.id]), float(m.dof_damping[j.dofadr[0]])) for j in joints}
     if len(pairs) != 1:
@@ -223,10 +231,7 @@ class Indices:
         self.wheel_geoms = np.array([m.geom(f"{leg}_wheel_collision").id for leg in LEGS])
         self.root_qpos = int(m.joint("root").qposadr[0])
         self.root_qvel = int(m.joint("root").dofadr[0])
-        try:  # the legs' suspension slides, when the model has them (set_compliance on a spec removes them)
-            susp = [m.joint(SUSPENSION.format(leg=leg)) for leg in LEGS]
-        except KeyError:
-            susp = []
+        susp = suspension_joints(m)  # none when set_compliance on a spec removed them
         self.susp_qpos = np.array([j.qposadr[0] for j in susp], dtype=int)
         self.susp_qvel = np.array([j.dofadr[0] for j in susp], dtype=int)
 
