@@ -109,18 +109,13 @@ class Recorder:
                 self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.log.time!r}\n'),
                              static=True)
                 try:
-                    if self.network:
-                        self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT)
-                    else:
-                        try:
-                            self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)
-                        except RuntimeError as exc:
-                            # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
-                            raise OutputError("--rrd", self.path, f"the recording could not be written "
-                                              f"({str(exc).splitlines()[0]}); the file that was there is kept") from None
-                except RuntimeError as exc:  # the viewer: unreachable or too slow
-                    print(f"hylos-sim: warning: the viewer did not take the recording: {str(exc).splitlines()[0]}",
-                          file=sys.stderr)
+                    self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT if self.network else FILE_FLUSH_TIMEOUT)
+                except RuntimeError as exc:
+                    why = str(exc).splitlines()[0]
+                    if not self.network:  # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
+                        raise OutputError("--rrd", self.path, f"the recording could not be written ({why}); "
+                                          "the file that was there is kept") from None
+                    print(f"hylos-sim: warning: the viewer did not take the recording: {why}", file=sys.stderr)
                 self.rec.disconnect()
                 if self.tmp is None or self._direct:
                     return self.path if self.tmp is not None else None

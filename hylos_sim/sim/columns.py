@@ -50,6 +50,10 @@ class ColumnLog:
         if self._waiting_rows >= self.BATCH:
             self._write()
 
+    def flush(self) -> None:
+        """Write the waiting rows now (reading a column does it too)."""
+        self._write()
+
     def _write(self) -> None:
         """Write what is waiting into the rows ending at ``n``, growing the arrays if they are full."""
         if not self._waiting:

@@ -316,7 +316,7 @@ class Simulation:
     def flush_ticks(self) -> None:
         """Write the tick log's waiting rows; diagnostics it cannot keep stop the run as a ControllerError."""
         try:
-            self.ticks.array("time")
+            self.ticks.flush()
         except ValueError as exc:
             raise ControllerError(str(exc), self.time) from None
 
