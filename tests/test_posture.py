@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from hylos_sim.control.kinematics import average_plane_normal, centre_of_mass, cross, leg_kinematics
+from hylos_sim.control.kinematics import average_plane_normal, centre_of_mass, leg_jacobian, leg_kinematics, wheel_axle
 from hylos_sim.control.posture import (
     TWIST_MODE, com_shift, desired_posture, estimate_normals, force_angle_margin, force_angle_margins, measure_posture,
     normal_forces, plane_residual, tilt_matrix, twist_load,
@@ -43,8 +43,7 @@ def _shift_wheels(params, alpha, beta, dx):
         err = (target - legs.centre)[:, [0, 2]]
         if np.abs(err).max() < 1e-13:
             break
-        jac = np.stack([cross(legs.axis, legs.centre - legs.hip)[:, [0, 2]],
-                        cross(legs.axis, legs.centre - legs.knee)[:, [0, 2]]], axis=-1)
+        jac = leg_jacobian(legs, params, wheel_axle(legs, params, np.zeros(4)), legs.centre)[:, [0, 2], :2]
         step = np.linalg.solve(jac, err[..., None])[..., 0]
         a, b = a + step[:, 0], b + step[:, 1]
     return a, b

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import vec3
-from .kinematics import (LegState, RobotParams, centre_of_mass, com_floats, contact_points, cross, leg_kinematics,
-                         param_constant, plane_normal)
+from .kinematics import (LegState, RobotParams, centre_of_mass, com_floats, contact_points, cross, leg_jacobian,
+                         leg_kinematics, param_constant, plane_normal, wheel_axle)
 
 SHIFT_RANGE = 0.08  # m: largest common wheelbase shift the desired-posture rules may ask for
 STABILITY_CANDIDATES = 17  # shifts tried by the stability rule
@@ -139,9 +139,8 @@ def _moving_fraction(params: RobotParams) -> float:
     def make(p: RobotParams) -> float:
         a0, b0 = p.home[:, 0], p.home[:, 1]
         legs = leg_kinematics(p, a0, b0)
-        ja = cross(legs.axis, legs.centre - legs.hip)[:, [0, 2]]
-        jb = cross(legs.axis, legs.centre - legs.knee)[:, [0, 2]]
-        rates = np.linalg.solve(np.stack([ja, jb], axis=-1), np.tile([1.0, 0.0], (len(a0), 1))[..., None])[..., 0]
+        jac = leg_jacobian(legs, p, wheel_axle(legs, p, np.zeros(len(a0))), legs.centre)[:, [0, 2], :2]  # x, z by alpha, beta
+        rates = np.linalg.solve(jac, np.tile([1.0, 0.0], (len(a0), 1))[..., None])[..., 0]
         h = 1e-5
         ahead = centre_of_mass(p, leg_kinematics(p, a0 + h * rates[:, 0], b0 + h * rates[:, 1]))
         behind = centre_of_mass(p, leg_kinematics(p, a0 - h * rates[:, 0], b0 - h * rates[:, 1]))
