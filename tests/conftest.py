@@ -1,4 +1,5 @@
 import contextlib
+import signal
 
 import mujoco
 import numpy as np
@@ -6,6 +7,13 @@ import pytest
 
 from hylos_sim.control.kinematics import LEGS
 from hylos_sim.plant.model import Indices, build_model, robot_params
+
+
+def ctrl_c_works() -> None:
+    """A ``preexec_fn``: the child starts with SIGINT at its default and unblocked, whatever this
+    process holds (a job started in the background has it ignored, and a child inherits that)."""
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")

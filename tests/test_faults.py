@@ -613,9 +613,7 @@ def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_finished_runs(tmp_path):
                     '[vary]\n"run.seed" = { range = [0, 40] }\n')
     log = tmp_path / "out" / "runs.jsonl"
 
-    def ctrl_c_works():
-        signal.pthread_sigmask(signal.SIG_SETMASK, [])
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    from conftest import ctrl_c_works
 
     p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "sweep", str(spec), "--out", str(tmp_path / "out"),
                           "--workers", "2", "--batch", "1", "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE,

@@ -171,9 +171,7 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "received.rrd"
-    def ctrl_c_works():  # in the child: SIGINT at its default and not blocked, whatever this process holds
-        signal.pthread_sigmask(signal.SIG_SETMASK, [])
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    from conftest import ctrl_c_works
 
     # its own process group, stopped as a terminal's Ctrl-C stops it: SIGINT to the group reaches
     # the server binary itself, not only the Python launcher in front of it
