@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -25,39 +25,55 @@ if TYPE_CHECKING:
 LIFT_M = 1e-3  # a wheel more than this above the ground counts as lifted (lift_time_s)
 AT_LIMIT = 0.99  # |actuator force| >= this x its limit counts as saturated
 JOINT_GROUPS = {"hip": "alpha", "knee": "beta", "steer": "gamma", "wheel": "omega"}
+PROGRESS_MIN_M = 0.05  # progress_ratio is NaN when the reference moved less than this
 
-# name -> (unit, one-line description)
-METRICS = {
-    "pitch_error_max_deg": ("deg", "largest |pitch error| after the settle time"),
-    "pitch_error_rms_deg": ("deg", "RMS pitch error after the settle time"),
-    "roll_error_max_deg": ("deg", "largest |roll error| after the settle time"),
-    "roll_error_rms_deg": ("deg", "RMS roll error after the settle time"),
-    "ground_pitch_max_deg": ("deg", "steepest ground pitch under the robot"),
-    "ground_roll_max_deg": ("deg", "steepest ground roll under the robot"),
-    "tilt_ratio": ("", "largest platform tilt over steepest ground incline (0 on flat ground)"),
-    "cross_track_max_m": ("m", "largest distance from the reference path"),
-    "cross_track_rms_m": ("m", "RMS distance from the reference path"),
-    "heading_error_max_deg": ("deg", "largest |theta_d - theta|"),
-    "final_distance_m": ("m", "distance from the path's end at the end of the run"),
-    "distance_m": ("m", "horizontal distance travelled"),
-    "slip_max_mps": ("m/s", "largest speed of a wheel's material point at its contact"),
-    "slip_rms_mps": ("m/s", "RMS contact slip speed"),
-    "normal_force_min_n": ("N", "smallest wheel normal force"),
-    "airborne_time_s": ("s", "time with at least one wheel unloaded (normal force 0: includes sub-millimetre contact chatter; see lift_time_s)"),
-    "lift_time_s": ("s", "time with at least one wheel more than 1 mm above the ground (sphere centre to terrain surface, minus the radius)"),
-    "lift_max_mm": ("mm", "largest gap between a wheel and the ground"),
-    "load_imbalance_rms": ("", "RMS diagonal load imbalance (F_fl + F_rr - F_fr - F_rl) / sum F, normal forces"),
-    "normal_force_p5_ratio": ("", "min over wheels of (5th percentile of its normal force) / (its mean normal force)"),
-    "hip_saturation_frac": ("", "fraction of samples with a hip actuator at |force| >= 99 % of its torque limit"),
-    "knee_saturation_frac": ("", "fraction of samples with a knee actuator at |force| >= 99 % of its torque limit"),
-    "steer_saturation_frac": ("", "fraction of samples with a steering actuator at |force| >= 99 % of its torque limit"),
-    "wheel_saturation_frac": ("", "fraction of samples with a wheel actuator at |force| >= 99 % of its torque limit"),
-    "stability_margin_min": ("N m", "smallest force-angle stability margin"),
-    "energy_j": ("J", "actuator energy, integral of sum |force x speed|"),
-    "energy_per_m_jpm": ("J/m", "energy_j over distance_m"),
-    "inclinometer_error_max_deg": ("deg", "largest |roll or pitch read by the inclinometer - true| at the ticks after the settle time"),
-    "inclinometer_error_rms_deg": ("deg", "RMS of the inclinometer's roll and pitch errors at the ticks after the settle time"),
-    "sim_time_s": ("s", "simulated time reached"),
+
+class Metric(NamedTuple):
+    """One metric's entry: its unit, what it is, and which direction is better (for baselines)."""
+
+    unit: str
+    doc: str
+    better: str | None  # "lower", "higher", or None: not a measure of the controller (the course's slope, say)
+
+
+# name -> Metric(unit, one-line description, which direction is better: "lower", "higher" or None)
+# (None: a property of the course, not of the controller; baselines report it but never call it a change)
+METRICS: dict[str, Metric] = {
+    "pitch_error_max_deg": Metric("deg", "largest |pitch error| after the settle time", "lower"),
+    "pitch_error_rms_deg": Metric("deg", "RMS pitch error after the settle time", "lower"),
+    "roll_error_max_deg": Metric("deg", "largest |roll error| after the settle time", "lower"),
+    "roll_error_rms_deg": Metric("deg", "RMS roll error after the settle time", "lower"),
+    "pitch_error_p99_deg": Metric("deg", "99th percentile over time of |pitch error| after the settle time (less chaotic than the peak)", "lower"),
+    "roll_error_p99_deg": Metric("deg", "99th percentile over time of |roll error| after the settle time (less chaotic than the peak)", "lower"),
+    "ground_pitch_max_deg": Metric("deg", "steepest ground pitch under the robot", None),
+    "ground_roll_max_deg": Metric("deg", "steepest ground roll under the robot", None),
+    "tilt_ratio": Metric("", "largest platform tilt over steepest ground incline (0 on flat ground)", "lower"),
+    "cross_track_max_m": Metric("m", "largest distance from the reference path", "lower"),
+    "cross_track_rms_m": Metric("m", "RMS distance from the reference path", "lower"),
+    "tracking_error_max_m": Metric("m", "largest horizontal distance from where the reference is at that time (after the settle time)", "lower"),
+    "tracking_error_rms_m": Metric("m", "RMS horizontal distance from where the reference is at that time (after the settle time)", "lower"),
+    "heading_error_max_deg": Metric("deg", "largest |theta_d - theta|", "lower"),
+    "final_distance_m": Metric("m", "distance from the path's end at the end of the run", "lower"),
+    "distance_m": Metric("m", "horizontal distance travelled", None),
+    "progress_ratio": Metric("", "path length reached by the robot (its nearest point on the path) over the path length the reference reached, at the end; NaN when the reference moved less than 5 cm", "higher"),
+    "slip_max_mps": Metric("m/s", "largest speed of a wheel's material point at its contact", "lower"),
+    "slip_rms_mps": Metric("m/s", "RMS contact slip speed", "lower"),
+    "normal_force_min_n": Metric("N", "smallest wheel normal force", "higher"),
+    "airborne_time_s": Metric("s", "time with at least one wheel unloaded (normal force 0: includes sub-millimetre contact chatter; see lift_time_s)", "lower"),
+    "lift_time_s": Metric("s", "time with at least one wheel more than 1 mm above the ground (sphere centre to terrain surface, minus the radius)", "lower"),
+    "lift_max_mm": Metric("mm", "largest gap between a wheel and the ground; 0 while every wheel touches (a contact's sub-millimetre penetration counts as 0, not as a negative gap)", "lower"),
+    "load_imbalance_rms": Metric("", "RMS diagonal load imbalance (F_fl + F_rr - F_fr - F_rl) / sum F, normal forces", "lower"),
+    "normal_force_p5_ratio": Metric("", "min over wheels of (5th percentile of its normal force) / (its mean normal force)", "higher"),
+    "hip_saturation_frac": Metric("", "fraction of samples with a hip actuator at |force| >= 99 % of its torque limit", "lower"),
+    "knee_saturation_frac": Metric("", "fraction of samples with a knee actuator at |force| >= 99 % of its torque limit", "lower"),
+    "steer_saturation_frac": Metric("", "fraction of samples with a steering actuator at |force| >= 99 % of its torque limit", "lower"),
+    "wheel_saturation_frac": Metric("", "fraction of samples with a wheel actuator at |force| >= 99 % of its torque limit", "lower"),
+    "stability_margin_min": Metric("N m", "smallest force-angle stability margin", "higher"),
+    "energy_j": Metric("J", "actuator energy, integral of sum |force x speed|", "lower"),
+    "energy_per_m_jpm": Metric("J/m", "energy_j over distance_m", "lower"),
+    "inclinometer_error_max_deg": Metric("deg", "largest |roll or pitch read by the inclinometer - true| at the ticks after the settle time", "lower"),
+    "inclinometer_error_rms_deg": Metric("deg", "RMS of the inclinometer's roll and pitch errors at the ticks after the settle time", "lower"),
+    "sim_time_s": Metric("s", "simulated time reached", "higher"),
 }
 METRIC_NAMES = tuple(METRICS)
 
@@ -165,6 +181,27 @@ def max_or_nan(a) -> float:
     return float(np.max(a)) if len(a) else float("nan")
 
 
+def p99_or_nan(a) -> float:
+    """99th percentile (numpy's linear interpolation between samples); NaN when there is no sample."""
+    return float(np.percentile(a, 99.0)) if len(a) else float("nan")
+
+
+def progress_ratio(path, t_end: float, x: float, y: float) -> float:
+    """How far along the reference the robot got by ``t_end``: the path length up to the path's
+    point nearest (x, y), over the path length the timed reference covered by then. 1 keeps pace,
+    0 never left the start; NaN when the reference moved less than :data:`PROGRESS_MIN_M` (a turn
+    on the spot: there is no length to share). The nearest point is searched among the reference's
+    samples up to ``t_end`` (a robot ahead of its reference counts as level with it, and a path
+    that comes back on itself is read where the reference was, not where it goes later)."""
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(path.x), np.diff(path.y)))])
+    reached = float(np.interp(t_end, path.t, arc))
+    if not reached >= PROGRESS_MIN_M:
+        return float("nan")
+    upto = max(1, int(np.searchsorted(path.t, t_end, side="right")))
+    i = int(np.argmin(np.hypot(path.x[:upto] - x, path.y[:upto] - y)))
+    return float(arc[i] / reached)
+
+
 def rms_or_nan(a) -> float:
     """Root mean square; NaN when there is no sample."""
     return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
@@ -191,6 +228,7 @@ def compute_series(run: "RunLog") -> tuple[dict[str, float], dict[str, Series]]:
     pitch, roll = np.degrees(np.abs(tr["pitch"][after])), np.degrees(np.abs(tr["roll"][after]))
     m["pitch_error_max_deg"], m["pitch_error_rms_deg"] = max_or_nan(pitch), rms_or_nan(pitch)
     m["roll_error_max_deg"], m["roll_error_rms_deg"] = max_or_nan(roll), rms_or_nan(roll)
+    m["pitch_error_p99_deg"], m["roll_error_p99_deg"] = p99_or_nan(pitch), p99_or_nan(roll)
     s["pitch_error_max_deg"], s["roll_error_max_deg"] = Series(ta, pitch), Series(ta, roll)
     s["pitch_error_rms_deg"], s["roll_error_rms_deg"] = Series(ta, pitch), Series(ta, roll)
     gp, gr = np.degrees(np.abs(tr["ground_pitch"][after])), np.degrees(np.abs(tr["ground_roll"][after]))
@@ -203,12 +241,17 @@ def compute_series(run: "RunLog") -> tuple[dict[str, float], dict[str, Series]]:
     xt = path.cross_track(tr["x"][after], tr["y"][after]) if after.any() else np.zeros(0)
     m["cross_track_max_m"], m["cross_track_rms_m"] = max_or_nan(xt), rms_or_nan(xt)
     s["cross_track_max_m"] = s["cross_track_rms_m"] = Series(ta, xt)
+    xd, yd = np.interp(ta, path.t, path.x), np.interp(ta, path.t, path.y)
+    track = np.hypot(tr["x"][after] - xd, tr["y"][after] - yd)
+    m["tracking_error_max_m"], m["tracking_error_rms_m"] = max_or_nan(track), rms_or_nan(track)
+    s["tracking_error_max_m"] = s["tracking_error_rms_m"] = Series(ta, track)
     theta_d = np.interp(ta, path.t, path.theta)
     head = np.degrees(np.abs(wrap_angle(theta_d - tr["yaw"][after])))
     m["heading_error_max_deg"] = max_or_nan(head)
     s["heading_error_max_deg"] = Series(ta, head)
     m["final_distance_m"] = float(np.hypot(tr["x"][-1] - path.x[-1], tr["y"][-1] - path.y[-1]))
     m["distance_m"] = float(np.sum(np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))))
+    m["progress_ratio"] = progress_ratio(path, float(t[-1]), float(tr["x"][-1]), float(tr["y"][-1]))
 
     slip = log.slip()[after]
     contact = np.isfinite(slip)
@@ -226,8 +269,9 @@ def compute_series(run: "RunLog") -> tuple[dict[str, float], dict[str, Series]]:
     lifted = np.any(gap > LIFT_M, axis=1)
     m["lift_time_s"] = float(np.sum(lifted) * dt)
     s["lift_time_s"] = Series(ta, np.cumsum(lifted) * dt)
-    m["lift_max_mm"] = max_or_nan(gap.max(axis=1) * 1e3) if len(gap) else float("nan")
-    s["lift_max_mm"] = Series(ta, gap.max(axis=1) * 1e3 if len(gap) else np.zeros(0))
+    lift_mm = np.maximum(gap.max(axis=1), 0.0) * 1e3 if len(gap) else np.zeros(0)  # a touching wheel: 0, not its penetration
+    m["lift_max_mm"] = max_or_nan(lift_mm)
+    s["lift_max_mm"] = Series(ta, lift_mm)
     total = fn.sum(axis=1)
     imb = np.divide(fn[:, 0] + fn[:, 3] - fn[:, 1] - fn[:, 2], total, out=np.zeros_like(total), where=total > 0)
     m["load_imbalance_rms"] = rms_or_nan(imb)
@@ -299,7 +343,8 @@ class BoundFailure:
         return f"{self.name} = {self.value:.4g} {op} {self.bound:g}{when}"
 
 
-WHOLE_RUN = {"pitch_error_rms_deg", "roll_error_rms_deg", "cross_track_rms_m", "slip_rms_mps", "tilt_ratio",
+WHOLE_RUN = {"pitch_error_rms_deg", "roll_error_rms_deg", "pitch_error_p99_deg", "roll_error_p99_deg",
+             "tracking_error_rms_m", "progress_ratio", "cross_track_rms_m", "slip_rms_mps", "tilt_ratio",
              "final_distance_m", "distance_m", "energy_j", "ground_pitch_max_deg", "ground_roll_max_deg", "sim_time_s",
              "airborne_time_s", "lift_time_s", "load_imbalance_rms", "normal_force_p5_ratio", "energy_per_m_jpm",
              "inclinometer_error_max_deg", "inclinometer_error_rms_deg", "hip_saturation_frac", "knee_saturation_frac", "steer_saturation_frac", "wheel_saturation_frac"}
