@@ -1,0 +1,85 @@
+"""Deliberately broken controllers: a gate is proven by a broken implementation that fails it.
+
+Each is a controller of the port (:mod:`.ports`) that gets one part of the job wrong, so that a
+scenario's gates can be shown to fail it (``tests/test_gates.py`` runs all four on every shipped
+scenario, through ``run --check`` and through ``hylos-sim check``). Use them the same way for your
+own scenarios: a gate that one of these passes does not say that the robot did its job.
+
+- :class:`Zeros`: every target 0; the robot stands where it starts.
+- :class:`NoDrive`: the paper's posture loop with its reference held at the start pose: the
+  platform is levelled, the robot never drives.
+- :class:`LegsStill`: the wheels spin at the reference's speed, steering and legs held: the robot
+  drives straight ahead at the nominal speed and the platform follows the ground.
+- :class:`RandomTargets`: seeded random joint speeds within the servos' limits (option ``seed``).
+
+Choose one with ``--set controller.class=hylos_sim.control.broken:Zeros``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .paper import PaperController
+from .ports import ControllerContext, Measurement
+
+
+class Zeros:
+    """Every actuator target 0 (rad/s): the robot stands still."""
+
+    def __init__(self, context: ControllerContext):
+        self.context = context
+
+    def step(self, m: Measurement) -> np.ndarray:
+        return np.zeros((4, 4))
+
+
+class _HeldReference:
+    """A reference path held at its start pose: ``sample(t)`` is the start pose, at rest."""
+
+    def __init__(self, path):
+        self.pose = np.asarray(path.sample(0.0)[0], float).copy()
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.pose.copy(), np.zeros(3)
+
+
+class NoDrive:
+    """The paper's controller (its default keys) with the reference held at the start: posture
+    control on (eq. 19-20), trajectory feedback (eq. 21-23) holding the start pose."""
+
+    def __init__(self, context: ControllerContext):
+        held = ControllerContext(context.params, _HeldReference(context.path), context.dt, {})
+        self.inner = PaperController(held)
+
+    def step(self, m: Measurement):
+        return self.inner.step(m).targets
+
+
+class LegsStill:
+    """Hip, knee and steering speeds 0; every wheel at the reference's current speed over the
+    wheel radius (omega = |u_d_dot| / rw): straight ahead at the nominal speed, the legs still."""
+
+    def __init__(self, context: ControllerContext):
+        self.path = context.path
+        self.rw = np.asarray(context.params.rw, float)
+
+    def step(self, m: Measurement) -> np.ndarray:
+        _, rate = self.path.sample(m.time)
+        targets = np.zeros((4, 4))
+        targets[:, 3] = float(np.hypot(rate[0], rate[1])) / self.rw
+        return targets
+
+
+class RandomTargets:
+    """Seeded uniform random joint speeds within each servo's speed limit (``options.seed``)."""
+
+    def __init__(self, context: ControllerContext):
+        self.limit = np.asarray(context.params.speed_limit, float)
+        self.rng = np.random.default_rng(int(context.options.get("seed", 0)))
+
+    def step(self, m: Measurement) -> np.ndarray:
+        return self.rng.uniform(-self.limit, self.limit)
+
+
+BROKEN = {"zeros": Zeros, "no_drive": NoDrive, "legs_still": LegsStill, "random": RandomTargets}
+"""The broken controllers by short name (the gates' tests and ``hylos-sim check --help`` list them)."""
