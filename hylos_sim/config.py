@@ -280,3 +280,25 @@ def dumps_toml(data: dict, _table: str = "") -> str:
     for k, v in tables.items():
         blocks.append(dumps_toml(v, f"{_table}.{k}" if _table else k))
     return "\n\n".join(b for b in blocks if b)
+
+
+def flatten(data: dict, prefix: str = "") -> dict[str, Any]:
+    """Nested tables as dotted keys: {"run": {"seed": 1}} -> {"run.seed": 1}."""
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+_MISSING = "(not set)"
+
+
+def scenario_differences(this: dict, other: dict) -> list[dict]:
+    """The dotted scenario keys whose values differ: [{key, this, other}], sorted by key."""
+    a, b = flatten(this), flatten(other)
+    return [{"key": k, "this": a.get(k, _MISSING), "other": b.get(k, _MISSING)}
+            for k in sorted(set(a) | set(b)) if a.get(k, _MISSING) != b.get(k, _MISSING)]

@@ -7,8 +7,8 @@ meaning or goes away (new keys may be added without a bump).
 from __future__ import annotations
 
 import math
-from typing import Any
 
+from .config import flatten, scenario_differences  # noqa: F401 (for callers: cli, inspect --compare)
 from .sim.metrics import METRICS, BoundFailure, check_bounds, finite_or_none  # noqa: F401 (finite_or_none: for callers)
 
 SCHEMA = 1
@@ -77,25 +77,3 @@ def inspect_report(info: dict, as_run: dict) -> dict:
                   metrics=dict(metrics), bounds=bound_rows(metrics, bmax, bmin, failures),
                   versions=dict(info["versions"]), as_run=as_run, status=info["status"], file=info["file"],
                   description=info["description"], sim_time_s=info["sim_time_s"], duration_s=info["duration_s"])
-
-
-def flatten(data: dict, prefix: str = "") -> dict[str, Any]:
-    """Nested tables as dotted keys: {"run": {"seed": 1}} -> {"run.seed": 1}."""
-    out: dict[str, Any] = {}
-    for k, v in data.items():
-        key = f"{prefix}.{k}" if prefix else str(k)
-        if isinstance(v, dict) and v:
-            out.update(flatten(v, key))
-        else:
-            out[key] = v
-    return out
-
-
-_MISSING = "(not set)"
-
-
-def scenario_differences(this: dict, other: dict) -> list[dict]:
-    """The dotted scenario keys whose values differ: [{key, this, other}], sorted by key."""
-    a, b = flatten(this), flatten(other)
-    return [{"key": k, "this": a.get(k, _MISSING), "other": b.get(k, _MISSING)}
-            for k in sorted(set(a) | set(b)) if a.get(k, _MISSING) != b.get(k, _MISSING)]

@@ -154,16 +154,21 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
 
 
 def _check_metric_names(scenario: Scenario, source: str) -> None:
-    from .sim.metrics import METRIC_NAMES
+    from .sim.metrics import METRIC_NAMES, METRICS
 
     b = scenario.bounds
     sets = [("bounds.max", b.max), ("bounds.min", b.min)]
     if b.posture_off is not None:
         sets += [("bounds.posture_off.max", b.posture_off.max), ("bounds.posture_off.min", b.posture_off.min)]
+    if b.seeds is not None:
+        sets += [(f"bounds.seeds.{stat}", table) for stat, table in b.seeds.tables().items()]
     for prefix, table in sets:
         for name in table:
             if name not in METRIC_NAMES:
                 raise ConfigError(source, f"{prefix}.{name}", "is not a metric (see `hylos-sim list --metrics`)")
+            if prefix.startswith("bounds.seeds.") and METRICS[name].better is None:
+                raise ConfigError(source, f"{prefix}.{name}", "is a property of the course, not of the controller: "
+                                  "a seed gate needs a metric with a better direction (see `hylos-sim list --metrics`)")
 
 
 def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:

@@ -74,9 +74,46 @@ class BoundSet(Config):
     min: dict[str, float] = field({}, doc="metric name -> smallest allowed value")
 
 
+SEED_STATISTICS = ("median", "mean", "p90", "p95")  # the statistics a seed gate can take, toward the worse side
+
+
+@dataclass
+class ExceedGate(Config):
+    """``[bounds.seeds.exceed]`` entry: at most ``fraction`` of the seeds beyond ``limit``, judged by an
+    exact one-sided binomial test (fails only when the seeds show, at ``bounds.seeds.confidence``,
+    that the true fraction is larger)."""
+
+    limit: float = field(doc="a run beyond this (above it for a lower-is-better metric, below for higher) counts")
+    fraction: float = field(doc="the largest share of seeds allowed beyond the limit", ge=0.0, lt=1.0)
+
+
+@dataclass
+class SeedGates(Config):
+    """``[bounds.seeds]``: gates judged over seeds by ``hylos-sim check`` (docs/gates.md).
+
+    Seed k runs with ``run.seed = k`` (and ``terrain.seed = k`` on a random terrain), k = 0 .. count - 1.
+    Each statistic table maps a metric to its limit; the direction comes from the metric (a
+    lower-is-better metric's limit is a max, a higher-is-better one's a min), and p90 / p95 are taken
+    toward the worse side (the 90th percentile of a max error, the 10th of a progress ratio).
+    """
+
+    count: int = field(20, doc="seeds a check runs (hylos-sim check --seeds overrides it)", ge=1, le=10_000)
+    confidence: float = field(0.95, doc="one-sided confidence of the exceed gates' binomial test", gt=0.5, lt=1.0)
+    median: dict[str, float] = field({}, doc="metric -> limit on the median over the seeds")
+    mean: dict[str, float] = field({}, doc="metric -> limit on the mean over the seeds")
+    p90: dict[str, float] = field({}, doc="metric -> limit on the 90th percentile toward the worse side")
+    p95: dict[str, float] = field({}, doc="metric -> limit on the 95th percentile toward the worse side")
+    exceed: dict[str, ExceedGate] = field({}, doc="metric -> {limit, fraction}: the share of seeds beyond a limit")
+
+    def tables(self) -> dict[str, dict]:
+        """The statistic tables by name, the exceed table last."""
+        return {**{name: getattr(self, name) for name in SEED_STATISTICS}, "exceed": self.exceed}
+
+
 @dataclass
 class BoundsConfig(Config):
     settle_time: float = field(5.0, unit="s", doc="errors count from this time on", ge=0.0)
-    max: dict[str, float] = field({})
-    min: dict[str, float] = field({})
+    max: dict[str, float] = field({}, doc="metric -> largest allowed value in a run (`run --check`; `check`: on every seed)")
+    min: dict[str, float] = field({}, doc="metric -> smallest allowed value in a run (`run --check`; `check`: on every seed)")
     posture_off: BoundSet | None = field(None, doc="bounds checked on a second run with controller.posture = false")
+    seeds: SeedGates | None = field(None, doc="gates over seeds, judged by `hylos-sim check` (docs/gates.md)")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -83,6 +84,7 @@ class RampsTerrain(TerrainBase):
 class IrregularTerrain(TerrainBase):
     """Seeded smooth noise: a sum of random plane waves (independent of the cell size)."""
 
+    RANDOM: ClassVar[bool] = True  # its surface is drawn from terrain.seed (a check varies it per seed)
     amplitude: float = field(0.05, unit="m", doc="typical peak height (RMS = amplitude / 2)", ge=0.0, le=5.0)
     wavelength: float = field(1.0, unit="m", doc="dominant wavelength", gt=0.0)
     waves: int = field(48, doc="number of plane waves summed", ge=1, le=1000)
@@ -98,6 +100,7 @@ class StepsTerrain(TerrainBase):
 
 @dataclass
 class ObstaclesTerrain(TerrainBase):
+    RANDOM: ClassVar[bool] = True  # its blocks are drawn from terrain.seed
     count: int = field(20, ge=0, le=10000)
     height: list[float] = field([0.01, 0.04], unit="m", doc="[min, max] block height", length=2, ge=0.0, le=1.0)
     width: list[float] = field([0.1, 0.3], unit="m", doc="[min, max] block side", length=2, gt=0.0)
