@@ -42,10 +42,13 @@ SCENARIO = SCENARIO_DIR / "paper_irregular.toml"
 _RUNS: list = []  # (model, bare model, start state, targets, steps): inherited by the forked replays
 
 
-def record(points: list[dict]) -> None:
+def record(points: list[dict], scenario: Path | None = None) -> None:
+    """Run each point once and keep what a replay needs; a point may name its own scenario file
+    (``("path", overrides)``), else ``scenario`` (default: paper_irregular)."""
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     for p in points:
-        sim = Simulation.from_file(SCENARIO, p)
+        path, p = p if isinstance(p, tuple) else (scenario or SCENARIO, p)
+        sim = Simulation.from_file(path, p)
         start = np.empty(mujoco.mj_stateSize(sim.model, spec))
         mujoco.mj_getState(sim.model, sim.data, start, spec)
         sim.run()

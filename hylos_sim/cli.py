@@ -244,13 +244,9 @@ def cmd_sweep(args) -> int:
     from .files import check_output
 
     if args.workers is not None:
-        from .machine import cores
-        from .sweep.batches import MAX_WORKERS_PER_CORE
+        from .sweep.batches import check_workers
 
-        limit = MAX_WORKERS_PER_CORE * cores()
-        if not 1 <= args.workers <= limit:
-            raise HylosError(f"--workers {args.workers}: must be between 1 and {limit} ({MAX_WORKERS_PER_CORE} a core "
-                             f"on this machine's {cores()}); for more, start a cluster and give --address")
+        check_workers(args.workers)
     if args.batch is not None and args.batch < 1:
         raise HylosError(f"--batch {args.batch}: must be at least 1")
     spec = sw.load_sweep(sweep_path(args.sweep))
@@ -322,6 +318,12 @@ def cmd_sweep(args) -> int:
     return 1 if (args.check and not all(r["passed"] for r in rows)) else 0
 
 
+def cmd_check(args) -> int:
+    from .check import command
+
+    return command(args)
+
+
 def _describe(path: Path) -> str:
     try:
         data = read_toml(path)
@@ -337,7 +339,7 @@ def cmd_list(args) -> int:
     from .sim.metrics import METRICS
 
     if args.metrics:
-        for name, (unit, doc) in METRICS.items():
+        for name, (unit, doc, _) in METRICS.items():
             print(f"  {name:<24} {unit:<5} {doc}")
         return 0
     for title, folder in (("scenarios", SCENARIO_DIR), ("terrains", TERRAIN_DIR), ("sweeps", SWEEP_DIR)):
@@ -399,13 +401,28 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
+    ck = sub.add_parser("check", help="scenarios over seeds against their gates, for CI: a table, JUnit XML, a baseline (docs/gates.md)")
+    ck.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario files, shipped names or folders (default: every shipped scenario)")
+    ck.add_argument("--seeds", type=int, metavar="N", help="seeds per scenario (default: its bounds.seeds.count, or 1)")
+    ck.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key in every scenario (TOML value syntax); repeatable")
+    base = ck.add_mutually_exclusive_group()
+    base.add_argument("--baseline", metavar="FILE", help="compare seed by seed with a baseline; exit 1 on a significant regression")
+    base.add_argument("--save-baseline", metavar="FILE", help="write the per-seed metrics, the versions and the scenarios as a baseline")
+    ck.add_argument("--junit", metavar="FILE", help="write JUnit XML: a testcase per scenario and gate")
+    ck.add_argument("--markdown", metavar="FILE", help="write a summary for a CI page")
+    ck.add_argument("--json", metavar="FILE", help="write the results machine-readably (docs/gates.md)")
+    ck.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    ck.add_argument("--out", metavar="DIR", default="check-results", help="folder for the recordings of the failing and worst runs (default: check-results)")
+    ck.add_argument("--no-rrd", action="store_true", help="keep no recordings")
+    ck.add_argument("--quiet", action="store_true", help="no banner and no progress line")
+    ck.set_defaults(func=cmd_check)
     ls = sub.add_parser("list", help="list scenarios, terrains and sweeps")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(func=cmd_list)
     return parser
 
 
-SIMULATING = ("run", "inspect", "sweep")  # the commands that load MuJoCo
+SIMULATING = ("run", "inspect", "sweep", "check")  # the commands that load MuJoCo
 
 
 def _import_mujoco_without_opengl() -> None:

@@ -59,3 +59,25 @@ def dask_executor(workers: int = 1):
     finally:
         ex.shutdown(wait=False)
         close()
+
+
+@pytest.fixture
+def cli(capsys):
+    """``hylos-sim`` called in-process (``hylos_sim.cli.main``): ``cli(*args) -> (code, stdout, stderr)``,
+    with the signal handlers the CLI installs put back after each call."""
+    import signal
+
+    from hylos_sim.cli import main
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def call(*args):
+        try:
+            code = main([str(a) for a in args])
+        finally:
+            for s, h in saved.items():
+                signal.signal(s, h)
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    return call

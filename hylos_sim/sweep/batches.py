@@ -41,6 +41,16 @@ class Plan:
         return f"{self.workers} worker(s), batches of up to {self.batch} run(s), {self.nthread} physics thread(s) each"
 
 
+def check_workers(workers: int) -> None:
+    """Refuse a ``--workers`` beyond :data:`MAX_WORKERS_PER_CORE` a core (each worker forks the whole CLI)."""
+    from ..errors import HylosError
+
+    limit = MAX_WORKERS_PER_CORE * cores()
+    if not 1 <= workers <= limit:
+        raise HylosError(f"--workers {workers}: must be between 1 and {limit} ({MAX_WORKERS_PER_CORE} a core "
+                         f"on this machine's {cores()}); for more, start a cluster and give --address")
+
+
 def plan(n_points: int, workers: int | None = None, batch: int | None = None, n_cores: int | None = None,
          memory: int | None = None) -> Plan:
     """Workers, batch size and threads for ``n_points`` runs on this machine.

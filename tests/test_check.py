@@ -1,0 +1,105 @@
+"""``hylos-sim check`` end to end: its table, JUnit XML, Markdown, JSON, recordings, baselines and
+exit codes (the judgement itself: tests/test_gates.py)."""
+
+import json
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from hylos_sim.scenario import SCENARIO_DIR, load_scenario
+
+DEGRADED = "controller.kt=[0.5, 0.5, 0.5]"  # the paper's controller with its trajectory gain halved: twice the lag
+
+
+def test_junit_has_a_testcase_per_scenario_and_gate(cli, tmp_path):
+    code, out, err = cli("check", "flat_line", "omni_flat", "--seeds", "2", "--junit", tmp_path / "j.xml",
+                         "--markdown", tmp_path / "s.md", "--json", tmp_path / "c.json", "--out", tmp_path / "rec")
+    assert code == 0, out + err
+    root = ET.parse(tmp_path / "j.xml").getroot()
+    data = json.loads((tmp_path / "c.json").read_text())
+    for name in ("flat_line", "omni_flat"):
+        sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+        n_gates = len(sc.bounds.max) + len(sc.bounds.min) + sum(len(t) for t in sc.bounds.seeds.tables().values())
+        (suite,) = [s for s in root.iter("testsuite") if s.get("name") == f"hylos-sim.{name}"]
+        cases = suite.findall("testcase")
+        assert len(cases) == n_gates + 1 and int(suite.get("tests")) == len(cases)  # + its runs
+        assert {c.get("name") for c in cases} >= {"progress_ratio every seed >= 0.95", "roll_error_p99_deg median <= "
+                                                   f"{sc.bounds.seeds.median['roll_error_p99_deg']:g}"}
+        assert len(data["scenarios"][name]["gates"]) == n_gates and data["scenarios"][name]["seeds"] == [0, 1]
+        # the table printed names every gate with its statistic and result
+        assert sum(1 for line in out.splitlines() if line.startswith(name + " ") and " pass " in line) == n_gates
+    assert root.get("failures") == "0" and data["status"] == "passed" and data["versions"]["mujoco"]
+    assert "| flat_line | progress_ratio | every seed | >= 0.95 |" in (tmp_path / "s.md").read_text()
+    # the worst run of each scenario was recorded again, for inspect
+    recs = sorted(p.name for p in (tmp_path / "rec").iterdir())
+    assert len(recs) == 2 and all(r.endswith(".rrd") and "-seed" in r for r in recs)
+    assert all(v for s in data["scenarios"].values() for v in s["recordings"].values())
+
+
+def test_a_broken_gate_names_its_worst_seed_and_the_command_that_runs_it(cli, tmp_path):
+    code, out, err = cli("check", "flat_line", "--seeds", "3", "--no-rrd", "--set", "bounds.max.roll_error_max_deg=0.1",
+                         "--junit", tmp_path / "j.xml", "--json", tmp_path / "c.json")
+    assert code == 1
+    data = json.loads((tmp_path / "c.json").read_text())
+    (gate,) = [g for g in data["scenarios"]["flat_line"]["gates"] if not g["passed"]]
+    runs = data["scenarios"]["flat_line"]["runs"]
+    worst = max(runs, key=lambda r: r["metrics"]["roll_error_max_deg"])
+    assert gate["worst_seed"] == worst["seed"] and gate["worst_value"] == worst["metrics"]["roll_error_max_deg"]
+    cmd = f"hylos-sim run flat_line --set bounds.max.roll_error_max_deg=0.1 --set run.seed={gate['worst_seed']}"
+    assert gate["reproduce"] == cmd and f"reproduce: {cmd}" in out
+    (failure,) = ET.parse(tmp_path / "j.xml").getroot().iter("failure")
+    assert f"worst seed {gate['worst_seed']}" in failure.get("message") and cmd in failure.text
+    # the command it names reproduces the worst seed's value
+    code, _, _ = cli("run", "flat_line", "--set", f"run.seed={gate['worst_seed']}", "--no-rrd", "--quiet",
+                     "--json", tmp_path / "r.json")
+    assert json.loads((tmp_path / "r.json").read_text())["metrics"]["roll_error_max_deg"] == gate["worst_value"]
+
+
+def test_baseline_same_code_no_change_degraded_controller_a_regression(cli, tmp_path):
+    base = tmp_path / "base.json"
+    # 12 seeds: with Holm over the ~30 metrics compared, 2 / 2^n must fall below 0.05 / 30 (n >= 11)
+    args = ("check", "flat_line", "--seeds", "12", "--no-rrd", "--quiet")
+    assert cli(*args, "--save-baseline", base)[0] == 0
+    saved = json.loads(base.read_text())
+    assert saved["format"] == "hylos-sim baseline 1" and saved["scenarios"]["flat_line"]["seeds"] == list(range(12))
+    code, out, _ = cli(*args, "--baseline", base, "--json", tmp_path / "same.json")
+    same = json.loads((tmp_path / "same.json").read_text())["scenarios"]["flat_line"]["baseline"]
+    assert code == 0 and {r["change"] for r in same["metrics"].values()} == {"same"} and not same["scenario_differs"]
+    assert "note:" not in out
+    code, out, _ = cli(*args, "--baseline", base, "--json", tmp_path / "worse.json", "--set", DEGRADED)
+    worse = json.loads((tmp_path / "worse.json").read_text())["scenarios"]["flat_line"]["baseline"]
+    assert code == 1
+    track = worse["metrics"]["tracking_error_rms_m"]
+    assert track["change"] == "worse" and track["median_difference"] > 0.1 and track["p_holm"] < 0.05
+    assert worse["scenario_differs"] == ["controller.kt"] and "differs from the baseline's at controller.kt" in out
+    assert "WORSE flat_line: tracking_error_rms_m" in out
+
+
+def test_exit_codes_bad_input_and_a_stopped_run(cli, tmp_path):
+    assert cli("check", "flat_line", "--seeds", "0")[0] == 2
+    code, _, err = cli("check", "no_such_scenario")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    (tmp_path / "b.json").write_text("{}")
+    code, _, err = cli("check", "flat_line", "--baseline", tmp_path / "b.json")
+    assert code == 2 and "not a hylos-sim baseline" in err
+    (tmp_path / "raises.py").write_text(
+        "import numpy as np\n"
+        "class Late:\n"
+        "    def __init__(self, context):\n        pass\n"
+        "    def step(self, m):\n"
+        "        if m.time > 1.0:\n            raise RuntimeError('boom')\n"
+        "        return np.zeros((4, 4))\n")
+    code, out, _ = cli("check", "flat_line", "--seeds", "2", "--no-rrd", "--json", tmp_path / "c.json",
+                       "--set", "controller.class=raises:Late", "--set", f"controller.search_path={tmp_path}")
+    data = json.loads((tmp_path / "c.json").read_text())
+    assert code == 3 and data["status"] == "a run stopped"
+    assert all("boom" in r["error"] for r in data["scenarios"]["flat_line"]["runs"])
+
+
+@pytest.mark.parametrize("args, why", [
+    (("--baseline", "a.json", "--save-baseline", "b.json"), "not allowed with"),
+    (("--junit", "-", "--json", "-"), "only one of"),
+])
+def test_conflicting_options_are_one_line(cli, tmp_path, args, why):
+    code, _, err = cli("check", "flat_line", *args)
+    assert code == 2 and why in err and len(err.strip().splitlines()) == 1
