@@ -74,14 +74,39 @@ def format_metrics(metrics: dict[str, float], failures=()) -> str:
     return "\n".join(rows)
 
 
+def real_time(simulated: float, wall: float) -> str:
+    """The real-time factor with sensible digits: ``12x``, ``3.4x``, ``0.58x``, ``0.0061x``."""
+    rtf = simulated / max(wall, 1e-9)
+    return f"{rtf:.0f}x" if rtf >= 9.95 else f"{rtf:.1f}x" if rtf >= 0.995 else f"{rtf:.2g}x"
+
+
 def _progress(sim, state: dict) -> None:
     now = time.perf_counter()
     if now - state["last"] < PROGRESS_EVERY:
         return
     state["last"] = now
     total = sim.scenario.run.duration
-    rtf = sim.time / max(now - state["start"], 1e-9)
-    print(f"  t = {sim.time:6.1f} / {total:.1f} s  ({100 * sim.time / total:3.0f} %, {rtf:.0f}x real time)", file=sys.stderr, flush=True)
+    print(f"  t = {sim.time:6.1f} / {total:.1f} s  ({100 * sim.time / total:3.0f} %, "
+          f"{real_time(sim.time, now - state['start'])} real time)", file=sys.stderr, flush=True)
+
+
+def banner(sc) -> str:
+    """The run's first line: what runs where, naming the controller (and, for the paper's, whether
+    its posture control is on: a key only it has)."""
+    posture = f", posture control {'on' if sc.controller.posture else 'off'}" if sc.controller.is_paper else ""
+    return (f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.label}', "
+            f"controller {sc.controller.cls}{posture}")
+
+
+def quiet_line(sc, out) -> str:
+    """``--quiet``'s one line for a run that ended normally: its status and the bounds it broke."""
+    bounds = len(sc.bounds.max) + len(sc.bounds.min)
+    failures = out.failures
+    if failures:
+        held = f"{len(failures)} of {bounds} bound(s) broken: " + "; ".join(map(str, failures))
+    else:
+        held = f"all {bounds} bound(s) held" if bounds else "no bounds"
+    return f"{sc.name}: {out.status} ({out.result.metrics['sim_time_s']:.1f} s), {held}"
 
 
 def cmd_run(args) -> int:
@@ -100,7 +125,8 @@ def cmd_run(args) -> int:
     from .files import check_output
 
     sc = sim.scenario
-    rrd = None if args.no_rrd else Path(args.rrd or f"{sc.name}.rrd")
+    # a video alone writes no recording: filming never replaces <name>.rrd unless --rrd asks for one
+    rrd = None if args.no_rrd or (args.video and not args.rrd) else Path(args.rrd or f"{sc.name}.rrd")
     if rrd is not None and args.from_rrd and rrd.resolve() == Path(args.from_rrd).resolve():
         rrd = rrd.with_name(f"{rrd.stem}-rerun.rrd")  # never write over the recording being replayed
     # every output is checked before the run: a run's results are never lost to a bad path after it
@@ -114,30 +140,32 @@ def cmd_run(args) -> int:
                     [("the scenario", sc.source), ("--from-rrd", args.from_rrd)])
     _check_viewer(args)
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
-    controller = "" if sc.controller.is_paper else f", controller {sc.controller.cls}"
     if not args.quiet:
-        print(f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.label}', "
-              f"posture control {'on' if sc.controller.posture else 'off'}{controller}", file=sys.stderr)
+        print(banner(sc), file=sys.stderr)
     state = {"start": time.perf_counter(), "last": time.perf_counter()}
     out = run_scenario(sim, rrd=rrd, spawn=args.spawn, connect=args.connect, video=args.video,
                        on_tick=None if args.quiet else (lambda s: _progress(s, state)))
+    if out.error is not None:  # why the run stopped: the first line after the progress, before any metric
+        print(f"hylos-sim: {out.error}", file=sys.stderr, flush=True)
     metrics, failures = out.result.metrics, out.failures
-    wall = out.wall
-    print(f"\n{sc.name}: {metrics['sim_time_s']:.1f} s simulated in {wall:.1f} s ({metrics['sim_time_s'] / max(wall, 1e-9):.0f}x real time)",
-          file=report)
-    print(format_metrics(metrics, failures), file=report)
-    if failures:
-        print(f"{len(failures)} bound(s) broken: " + "; ".join(map(str, failures)), file=report)
-    if out.recording:
-        print(f"recording: {out.recording}", file=report)
-    if out.video:
-        print(f"video: {out.video}", file=report)
+    if args.quiet:  # one line a run: a stopped run's is the one above
+        if out.error is None:
+            print(quiet_line(sc, out), file=report)
+    else:
+        print(f"\n{sc.name}: {metrics['sim_time_s']:.1f} s simulated in {out.wall:.1f} s "
+              f"({real_time(metrics['sim_time_s'], out.wall)} real time)", file=report)
+        print(format_metrics(metrics, failures), file=report)
+        if failures:
+            print(f"{len(failures)} bound(s) broken: " + "; ".join(map(str, failures)), file=report)
+        if out.recording:
+            print(f"recording: {out.recording}", file=report)
+        if out.video:
+            print(f"video: {out.video}", file=report)
     if args.json:
         from .report import run_report
 
         _write_json(Path(args.json), run_report(sc, out))
     if out.error is not None:
-        print(f"hylos-sim: {out.error}", file=sys.stderr)
         return out.exit_code
     if out.output_error is not None:
         print(f"hylos-sim: error: {out.output_error}", file=sys.stderr)
@@ -370,14 +398,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--from-rrd", metavar="RUN.rrd", help="run again the scenario a recording carries (same metrics)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key (TOML value syntax); repeatable")
     out = run.add_mutually_exclusive_group()
-    out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd)")
+    out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd, none with --video)")
     out.add_argument("--no-rrd", action="store_true", help="write no recording")
     run.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
     run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
-    run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa)")
+    run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa); "
+                     "with --video no recording is written unless --rrd is given")
     run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON (docs/json.md)")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
-    run.add_argument("--quiet", action="store_true", help="no banner and no progress lines on stderr (the results still go to stdout)")
+    run.add_argument("--quiet", action="store_true", help="print one line: the status and the broken bounds (a stopped run: why, on stderr)")
     run.set_defaults(func=cmd_run)
     ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
     ins.add_argument("recording", help=".rrd file written by hylos-sim run")

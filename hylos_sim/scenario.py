@@ -10,6 +10,7 @@ with its subsystem (``sim.config``, ``world``, ``control.loading`` and ``control
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,7 +85,7 @@ class Scenario:
         if f is not None:
             d["terrain"]["file"] = str(f.resolve())
         if not self.controller.is_paper:  # the folder the controller's module was found beside
-            d["controller"]["search_path"] = str(self.controller_search_dir)
+            d["controller"]["search_path"] = str(_module_root(self.controller.cls) or self.controller_search_dir)
         return d
 
     @property
@@ -92,6 +93,19 @@ class Scenario:
         """Where the controller's module is looked for after the Python path."""
         sp = self.controller.search_path
         return (Path(sp) if Path(sp).is_absolute() else self.base_dir / sp).resolve() if sp else self.base_dir
+
+
+def _module_root(cls_name: str) -> Path | None:
+    """The folder the imported module of ``package.module:Name`` was found in (None: not imported
+    from a file): where a replay looks for it, wherever it was found (the working folder, say)."""
+    module = cls_name.split(":")[0]
+    file = getattr(sys.modules.get(module), "__file__", None)
+    if not file:
+        return None
+    root = Path(file).resolve().parent
+    for _ in range(module.count(".") + (Path(file).name == "__init__.py")):
+        root = root.parent
+    return root
 
 
 SECTIONS = {"run": RunConfig, "start": StartConfig, "controller": ControllerConfig,
@@ -166,10 +180,62 @@ def _check_metric_names(scenario: Scenario, source: str) -> None:
                 raise ConfigError(source, f"{prefix}.{name}", "is not a metric (see `hylos-sim list --metrics`)")
 
 
+def _merge(under: dict, over: dict) -> dict:
+    """``over`` on ``under``: tables merged key by key, arrays and values replaced."""
+    out = dict(under)
+    for key, value in over.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def _with_bases(data: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    """A scenario file's keys over those of its ``base`` (a shipped scenario's name, or a file
+    relative to this one), bases chaining; the result has no ``base`` key.
+
+    Relative files in a base (``terrain.file``, ``controller.search_path``, a ``terrain.name``
+    beside it) are made absolute against the base's folder; a base naming ``controller.class``
+    without a ``search_path`` gets its own folder as one; ``controller.search_path`` is dropped
+    where a file names another class without one. ``name`` is each file's own (its stem by default).
+    """
+    if not isinstance(data, dict) or "base" not in data:
+        return data
+    source, data = str(path), dict(data)
+    name = data.pop("base")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(source, "base", f"must be a scenario file or a shipped scenario's name (got {name!r})")
+    here = path.resolve().parent
+    base = here / name
+    if not base.is_file() and not Path(name).suffix and len(Path(name).parts) == 1:
+        base = SCENARIO_DIR / f"{name}.toml"
+    if not base.is_file():
+        shipped = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+        raise ConfigError(source, "base", f"no scenario file {here / name}, and no shipped scenario {name!r} (shipped: {shipped})")
+    base = base.resolve()
+    chain = (*chain, path.resolve())
+    if base in chain:
+        raise ConfigError(source, "base", f"{base} is already in the chain of bases (a cycle: {' -> '.join(map(str, chain))} -> {base})")
+    under = _with_bases(read_toml(base), base, chain)
+    if not isinstance(under, dict):
+        raise ConfigError(str(base), "", "must be a TOML table")
+    under.pop("name", None)
+    for table, key in (("terrain", "file"), ("controller", "search_path"), ("terrain", "name")):
+        value = under.get(table, {}).get(key) if isinstance(under.get(table), dict) else None
+        if isinstance(value, str) and value and not Path(value).is_absolute() and (key != "name" or (base.parent / value).is_file()):
+            under[table] = {**under[table], key: str(base.parent / value)}
+    ctl = under.get("controller")
+    if isinstance(ctl, dict) and "class" in ctl and "search_path" not in ctl:
+        under["controller"] = {**ctl, "search_path": str(base.parent)}  # its module: beside the base
+    ctl = data.get("controller")
+    if isinstance(ctl, dict) and "class" in ctl and "search_path" not in ctl and isinstance(under.get("controller"), dict):
+        under["controller"] = {k: v for k, v in under["controller"].items() if k != "search_path"}
+    return _merge(under, data)
+
+
 def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
-    """Load and validate a scenario file, with dotted-key overrides applied first."""
+    """Load and validate a scenario file (over its ``base``, if it names one), with dotted-key
+    overrides applied on the merged keys."""
     path = Path(path)
-    data = read_toml(path)
+    data = _with_bases(read_toml(path), path)
     if overrides:
         data = apply_overrides(data, overrides, f"{path} (--set)")
     return scenario_from_dict(data, str(path))

@@ -1,8 +1,8 @@
 """The scenario's ``[controller]`` table, and building the controller it names.
 
 ``controller.class = "package.module:Name"`` names the controller; the module is imported by
-name, from the Python path and then the scenario's own folder (``controller.search_path``
-overrides that folder). Nothing is executed from a file path. The default is the paper's
+name, from the Python path, then the scenario's own folder (``controller.search_path``
+overrides that folder), then the working folder. Nothing is executed from a file path. The default is the paper's
 controller, whose keys sit in ``[controller]`` itself; any other controller gets the
 ``[controller.options]`` table.
 """
@@ -59,15 +59,17 @@ def class_name(cls: type) -> str:
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
     """Import the controller class ``package.module:Name``; a one-line :class:`ConfigError` if it cannot be used.
 
-    The module is looked for on the Python path, then in ``search_dir`` (appended to the path).
+    The module is looked for on the Python path, then in ``search_dir``, then in the working
+    folder (both appended to the path).
     """
     if name == PAPER_CLASS:
         return PaperController
     if not _NAME.fullmatch(name):
         raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
     module_name, attr = name.split(":")
-    if search_dir is not None and str(search_dir) not in sys.path:
-        sys.path.append(str(search_dir))
+    for folder in (search_dir, Path.cwd()):  # after the Python path: the scenario's folder, then the working folder
+        if folder is not None and str(folder) not in sys.path:
+            sys.path.append(str(folder))
     try:
         obj: Any = importlib.import_module(module_name)
     except (Exception, SystemExit) as exc:  # the user's module failed to import (or exited): say why, in one line

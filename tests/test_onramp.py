@@ -1,0 +1,215 @@
+"""The on-ramp for a user's controller: scenarios that start from others (``base``), the working
+folder on the controller search path, the banner, where a stopped run's cause is printed, and the
+run command's manners (--video, --quiet, the real-time factor)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hylos_sim.cli import main, real_time
+from hylos_sim.errors import ConfigError
+from hylos_sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
+
+REPO = Path(__file__).resolve().parent.parent
+PAPER = "hylos_sim.control.paper:PaperController"
+SMALL = """
+[run]
+duration = 1.0
+[terrain]
+kind = "flat"
+size = [6.0, 4.0]
+cell = 0.1
+[start]
+x = -2.0
+[path]
+kind = "line"
+length = 1.0
+"""
+ZEROS = "import numpy as np\n\nclass {name}:\n    def __init__(self, context):\n        pass\n\n    def step(self, m):\n        return np.zeros((4, 4))\n"
+
+
+def cli(*args, cwd, flags=(), timeout=300, stderr=subprocess.PIPE):
+    env = {**os.environ, "PYTHONPATH": str(REPO)}  # hylos_sim from this checkout, and nothing else
+    return subprocess.run([sys.executable, *flags, "-m", "hylos_sim", *map(str, args)], stdout=subprocess.PIPE,
+                          stderr=stderr, text=True, cwd=cwd, timeout=timeout, env=env)
+
+
+def write(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+# --- base = "..." ----------------------------------------------------------------------------------
+
+def test_a_scenario_starts_from_a_shipped_one_its_keys_override(tmp_path):
+    f = write(tmp_path / "mine.toml", 'base = "paper_slopes"\n[run]\nduration = 2.0\n[path]\nspeed = 0.2\n'
+              '[controller]\nkt = [2.0, 2.0, 2.0]\n[bounds.max]\npitch_error_max_deg = 9.0\n')
+    sc, ref = load_scenario(f), load_scenario(SCENARIO_DIR / "paper_slopes.toml")
+    assert sc.name == "mine"  # a file's own name, not its base's
+    assert (sc.run.duration, sc.path.speed, sc.controller.kt) == (2.0, 0.2, [2.0, 2.0, 2.0])
+    assert sc.path.length == ref.path.length and sc.terrain == ref.terrain  # tables merged key by key
+    assert sc.controller.levelling == "sensors" and sc.sensors.force.enabled
+    assert sc.bounds.max == {**ref.bounds.max, "pitch_error_max_deg": 9.0}
+    assert sc.description == ref.description
+    # as run: self-contained, and it loads back to the same scenario
+    d = sc.as_run()
+    assert "base" not in d
+    again = scenario_from_dict(d, str(tmp_path / "elsewhere.rrd"))
+    assert (again.run, again.path, again.controller, again.bounds, again.sensors) == (sc.run, sc.path, sc.controller, sc.bounds, sc.sensors)
+
+
+def test_bases_chain_and_set_applies_on_the_merged_keys(tmp_path):
+    write(tmp_path / "sub" / "mid.toml", 'base = "flat_line"\n[run]\nduration = 2.0\nseed = 4\n[path]\nspeed = 0.2\n')
+    top = write(tmp_path / "top.toml", 'base = "sub/mid.toml"\n[run]\nseed = 7\n')
+    sc = load_scenario(top, {"run.duration": 1.5})
+    assert (sc.run.duration, sc.run.seed, sc.path.speed) == (1.5, 7, 0.2)
+    assert sc.path.length == load_scenario(SCENARIO_DIR / "flat_line.toml").path.length
+
+
+@pytest.mark.parametrize("files, words", [
+    ({"a.toml": 'base = "b.toml"', "b.toml": 'base = "a.toml"'}, "a cycle"),
+    ({"a.toml": 'base = "a.toml"'}, "a cycle"),
+    ({"a.toml": 'base = "no_such_one"'}, "no shipped scenario 'no_such_one'"),
+    ({"a.toml": 'base = "sub/none.toml"'}, "no scenario file"),
+    ({"a.toml": "base = 3"}, "must be a scenario file or a shipped scenario's name (got 3)"),
+    ({"a.toml": 'base = ""'}, "must be a scenario file"),
+])
+def test_a_bad_base_is_one_line_naming_the_file_and_base(tmp_path, capsys, monkeypatch, files, words):
+    for name, text in files.items():
+        write(tmp_path / name, text + "\n")
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(tmp_path / "a.toml")
+    assert exc.value.key == "base" and words in exc.value.message
+    assert Path(exc.value.source).name in files
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "a.toml", "--no-rrd"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert ".toml: base: " in line and words in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(files)
+
+
+def test_relative_files_in_a_base_resolve_beside_the_base(tmp_path, monkeypatch):
+    """terrain.file, a terrain definition and the controller's module beside the base, not beside
+    the file that names it, nor in the working folder."""
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    np.save(lib / "ground.npy", np.zeros((40, 60)))
+    write(lib / "ramp.toml", '[terrain]\nkind = "slope"\npitch_deg = 5.0\nsize = [6.0, 4.0]\ncell = 0.1\n')
+    write(lib / "onramp_base_ctl.py", ZEROS.format(name="Zeros"))
+    write(lib / "hm.toml", SMALL.replace('kind = "flat"', 'kind = "heightmap"\nfile = "ground.npy"\nheight_scale = 1.0')
+          + '[controller]\nclass = "onramp_base_ctl:Zeros"\n')
+    write(lib / "named.toml", SMALL.replace('kind = "flat"\nsize = [6.0, 4.0]\ncell = 0.1', 'name = "ramp.toml"'))
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    sc = load_scenario(write(tmp_path / "mine" / "a.toml", 'base = "../lib/hm.toml"\n[run]\nduration = 0.5\n'))
+    assert sc.terrain.kind == "heightmap" and Path(sc.terrain.file) == lib / "ground.npy"
+    assert sc.controller_search_dir == lib and sc.controller.cls == "onramp_base_ctl:Zeros"
+    from hylos_sim.sim.run import run_scenario
+
+    assert run_scenario(sc).result.error is None  # it builds the heightmap and the controller, and runs
+    sc = load_scenario(write(tmp_path / "mine" / "b.toml", 'base = "../lib/named.toml"\n'))
+    assert sc.terrain.kind == "slope" and sc.terrain.pitch_deg == 5.0
+    # a file that names its own class searches its own folder, not the base's
+    write(tmp_path / "mine" / "onramp_own_ctl.py", ZEROS.format(name="Own"))
+    sc = load_scenario(write(tmp_path / "mine" / "c.toml", 'base = "../lib/hm.toml"\n[controller]\nclass = "onramp_own_ctl:Own"\n'))
+    assert sc.controller_search_dir == tmp_path / "mine"
+
+
+# --- the working folder on the controller search path -------------------------------------------
+
+def test_a_module_in_the_working_folder_is_found_without_pythonpath(tmp_path):
+    """``python -P`` (as the ``hylos-sim`` script) puts neither the working folder nor the
+    scenario's on the path: the loader does, after the Python path and the scenario's folder."""
+    work, other = tmp_path / "work", tmp_path / "other"
+    write(work / "onramp_cwd_ctl.py", ZEROS.format(name="Here"))
+    sc = write(tmp_path / "scenarios" / "s.toml", SMALL + '[controller]\nclass = "onramp_cwd_ctl:Here"\n')
+    r = cli("run", sc, "--rrd", "a.rrd", "--json", "a.json", "--quiet", cwd=work, flags=("-P",))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((work / "a.json").read_text())["as_run"]["controller"]["search_path"] == str(work)
+    other.mkdir()  # the recording says where the module was found: a replay from elsewhere finds it
+    r = cli("run", "--from-rrd", work / "a.rrd", "--no-rrd", "--quiet", cwd=other, flags=("-P",))
+    assert r.returncode == 0, r.stderr
+    r = cli("run", sc, "--no-rrd", "--quiet", cwd=other, flags=("-P",))
+    assert r.returncode == 2 and "cannot import module 'onramp_cwd_ctl'" in r.stderr
+
+
+# --- the banner, and a stopped run's cause --------------------------------------------------------
+
+@pytest.mark.parametrize("args, words, absent", [
+    (["flat_line"], f"controller {PAPER}, posture control on", None),
+    (["flat_line", "--set", "controller.posture=false"], f"controller {PAPER}, posture control off", None),
+    ([REPO / "examples" / "level_hold.toml"], "controller level_hold:LevelHold", "posture"),
+])
+def test_the_banner_names_the_controller_that_runs(tmp_path, capsys, monkeypatch, args, words, absent):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", *map(str, args), "--set", "run.duration=0.2", "--no-rrd"]) in (0, 1)
+    banner = capsys.readouterr().err.splitlines()[0]
+    assert banner.startswith("hylos-sim: ") and banner.endswith(words), banner
+    assert absent is None or absent not in banner
+
+
+def test_a_stopped_run_says_why_first_after_the_progress_before_any_metric(tmp_path):
+    write(tmp_path / "onramp_raises.py", "import numpy as np\n\nclass Raises:\n    def __init__(self, context):\n"
+          "        self.k = 0\n\n    def step(self, m):\n        self.k += 1\n        if self.k > 3:\n"
+          "            raise RuntimeError('lost the plot')\n        return np.zeros((4, 4))\n")
+    sc = write(tmp_path / "s.toml", SMALL + '[controller]\nclass = "onramp_raises:Raises"\n')
+    # one stream, unbuffered: the order the user sees
+    r = cli("run", sc, "--no-rrd", cwd=tmp_path, flags=("-u",), stderr=subprocess.STDOUT)
+    assert r.returncode == 3
+    lines = [ln for ln in r.stdout.splitlines() if ln.strip() and not ln.startswith("  t = ")]
+    assert lines[0].startswith("hylos-sim: s: ")  # the banner
+    assert lines[1].startswith("hylos-sim: simulation stopped at t = 0.300 s: the controller raised RuntimeError: lost the plot")
+    assert "pitch_error_max_deg" in r.stdout.split(lines[1])[1]  # the metrics come after it
+    assert r.stdout.count("lost the plot") == 1
+    q = cli("run", sc, "--no-rrd", "--quiet", cwd=tmp_path)  # --quiet: that line alone
+    assert q.returncode == 3 and q.stdout == "" and q.stderr.strip().splitlines() == [lines[1]]
+
+
+# --- the run command's manners ---------------------------------------------------------------------
+
+def test_video_writes_no_recording_unless_rrd_is_given(tmp_path):
+    from hylos_sim.record.video import gl_backend
+    from hylos_sim.errors import RenderError
+
+    try:
+        gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no OpenGL backend: {exc}")
+    old = write(tmp_path / "flat_line.rrd", "an earlier, longer recording")
+    r = cli("run", "flat_line", "--set", "run.duration=0.3", "--video", "out.mp4", cwd=tmp_path)
+    assert r.returncode in (0, 1), r.stderr
+    assert old.read_text() == "an earlier, longer recording" and "recording:" not in r.stdout
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "MUJOCO_LOG.TXT") == ["flat_line.rrd", "out.mp4"]
+    r = cli("run", "flat_line", "--set", "run.duration=0.3", "--video", "v2.mp4", "--rrd", "both.rrd", cwd=tmp_path)
+    assert r.returncode in (0, 1), r.stderr
+    assert (tmp_path / "both.rrd").stat().st_size > 1000 and (tmp_path / "v2.mp4").is_file()
+
+
+def test_quiet_prints_one_line_a_run_with_its_status_and_broken_bounds(tmp_path):
+    r = cli("run", "flat_line", "--set", "run.duration=0.5", "--rrd", "a.rrd", "--quiet", cwd=tmp_path)
+    (line,) = r.stdout.splitlines()
+    assert r.stderr == "" and line.startswith("flat_line: complete (0.5 s), ") and "broken" in line  # distance_m: too short
+    r = cli("run", "flat_line", "--set", "run.duration=4", "--set", "bounds.min={}", "--set", "bounds.max.pitch_error_max_deg=0.0001",
+            "--no-rrd", "--quiet", "--check", "--json", "-", cwd=tmp_path)
+    assert r.returncode == 1
+    assert json.loads(r.stdout)["status"] == "complete"  # --json -: the JSON alone on stdout
+    (line,) = r.stderr.splitlines()
+    assert line.startswith("flat_line: complete (4.0 s), 1 of ")
+    assert "pitch_error_max_deg = " in line and "above the max 0.0001 at t =" in line
+    r = cli("run", "flat_line", "--set", "run.duration=4", "--set", "bounds.min={}", "--no-rrd", "--quiet", cwd=tmp_path)
+    assert r.stdout.splitlines() == [f"flat_line: complete (4.0 s), all {len(load_scenario(SCENARIO_DIR / 'flat_line.toml').bounds.max)} bound(s) held"]
+
+
+@pytest.mark.parametrize("sim, wall, text", [(58.0, 100.0, "0.58x"), (6.1, 1000.0, "0.0061x"), (1.0, 1.0, "1.0x"),
+                                             (34.0, 10.0, "3.4x"), (120.0, 10.0, "12x"), (0.999, 1.0, "1.0x")])
+def test_the_real_time_factor_keeps_its_digits_below_1x(sim, wall, text):
+    assert real_time(sim, wall) == text
