@@ -24,7 +24,9 @@ def test_run_writes_recording_metrics_and_json(tmp_path):
     data = json.loads((tmp_path / "m.json").read_text())
     assert data["scenario"] == "flat_line" and data["error"] is None
     assert data["metrics"]["sim_time_s"] == pytest.approx(20.0)
-    assert "pitch_error_max_deg" in r.stdout and "recording:" in r.stdout
+    assert r.stdout.startswith("flat_line: complete (20.0 s), ") and len(r.stdout.splitlines()) == 1  # --quiet
+    r = cli("run", FLAT, "--set", "run.duration=1", cwd=tmp_path)
+    assert "pitch_error_max_deg" in r.stdout and "recording: flat_line.rrd" in r.stdout
 
 
 def test_set_overrides_and_no_rrd(tmp_path):

@@ -205,7 +205,7 @@ def test_2_runs_that_end_before_their_first_sample(tmp_path, capsys, monkeypatch
     error_line(err, "simulation stopped", "BADCTRL")
     data = json.loads((work / "m.json").read_text())
     assert data["metrics"]["pitch_error_max_deg"] is None and data["error"].startswith("simulation stopped")
-    assert "pitch_error_max_deg" in out and "nan" in out
+    assert out == ""  # --quiet: the cause above is the run's one line; its metrics are in m.json
     from hylos_sim.record.readback import RecordingReader
 
     with RecordingReader(work / "r.rrd") as rec:  # a valid recording that says how the run ended
@@ -286,7 +286,7 @@ def test_4_sigterm_is_handled_as_ctrl_c(tmp_path):
     r = cli("run", sc, "--quiet", "--rrd", "r.rrd", cwd=tmp_path)
     assert r.returncode == 143, r.stderr
     error_line(r.stderr, "terminated (SIGTERM) at t = 0.500 s")
-    assert "pitch_error_max_deg" in r.stdout  # the metrics so far
+    assert r.stdout == ""  # --quiet: the cause above is the run's one line; the recording holds what ran
     from hylos_sim.record.readback import RecordingReader, verify_file
 
     assert verify_file(tmp_path / "r.rrd")
@@ -682,5 +682,5 @@ def test_a_recording_whose_flush_fails_keeps_the_old_file_and_the_results(tmp_pa
     out, err = capsys.readouterr()
     assert code == 2 and seen == [recording.FILE_FLUSH_TIMEOUT]
     assert "--rrd keep.rrd: the recording could not be written (File-writer thread shut down prematurely)" in err
-    assert "pitch_error_max_deg" in out
+    assert out.startswith("flat_line: complete (1.0 s)")  # the results are kept and reported (--quiet: one line)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.rrd"] and (tmp_path / "keep.rrd").read_bytes() == b"old"

@@ -64,7 +64,7 @@ def test_version_and_quiet(tmp_path):
     quiet = cli("run", "flat_line", "--set", "run.duration=0.5", "--no-rrd", "--quiet", cwd=tmp_path)
     assert loud.returncode == quiet.returncode == 0
     assert "hylos-sim: flat_line" in loud.stderr and quiet.stderr == ""
-    assert "sim_time_s" in quiet.stdout
+    assert quiet.stdout.startswith("flat_line: complete (0.5 s), ") and len(quiet.stdout.splitlines()) == 1
 
 
 def test_flatten_and_scenario_differences():

@@ -144,7 +144,7 @@ def test_run_video_flag_films_the_run_beside_its_metrics(tmp_path):
     from hylos_sim.scenario import SCENARIO_DIR
 
     r = subprocess.run([sys.executable, "-m", "hylos_sim", "run", str(SCENARIO_DIR / "flat_line.toml"), "--set", "run.duration=2",
-                        "--no-rrd", "--quiet", "--video", "v.mp4"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+                        "--no-rrd", "--video", "v.mp4"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "video: v.mp4" in r.stdout
     import av
