@@ -350,6 +350,17 @@ def cmd_sweep(args) -> int:
     return 1 if (args.check and not all(r["passed"] for r in rows)) else 0
 
 
+def cmd_check_controller(args) -> int:
+    from .controller_check import check_controller, report
+    from .data import scenario_path
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario_path(args.scenario), _overrides(args.set))
+    text, code = report(*check_controller(args.controller, sc))
+    print(text)
+    return code
+
+
 def _describe(path: Path) -> str:
     try:
         data = read_toml(path)
@@ -428,13 +439,19 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
+    cc = sub.add_parser("check-controller", help="check a controller against the port: output shape, finite, deterministic, "
+                        "inputs untouched, step time (exit 0 all passed, 1 a check failed)")
+    cc.add_argument("controller", metavar="module:Class", help="the controller class, found on the Python path, beside the scenario or in the working folder")
+    cc.add_argument("--scenario", default="flat_line", help="the scenario whose context it is built with and whose run gives the recorded measurements (default: flat_line)")
+    cc.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (TOML value syntax); repeatable")
+    cc.set_defaults(func=cmd_check_controller)
     ls = sub.add_parser("list", help="list scenarios, terrains and sweeps")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(func=cmd_list)
     return parser
 
 
-SIMULATING = ("run", "inspect", "sweep")  # the commands that load MuJoCo
+SIMULATING = ("run", "inspect", "sweep", "check-controller")  # the commands that load MuJoCo
 
 
 def _import_mujoco_without_opengl() -> None:

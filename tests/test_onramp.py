@@ -213,3 +213,153 @@ def test_quiet_prints_one_line_a_run_with_its_status_and_broken_bounds(tmp_path)
                                              (34.0, 10.0, "3.4x"), (120.0, 10.0, "12x"), (0.999, 1.0, "1.0x")])
 def test_the_real_time_factor_keeps_its_digits_below_1x(sim, wall, text):
     assert real_time(sim, wall) == text
+
+
+# --- check-controller ------------------------------------------------------------------------------
+
+BROKEN = '''
+import numpy as np
+
+
+class Clock:  # the step-time check's clock in these tests: a controller that is slow advances it
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+CLOCK = Clock()
+
+
+class Base:
+    def __init__(self, context):
+        self.dt, self.params, self.k = context.dt, context.params, 0
+
+    def step(self, m):
+        self.k += 1
+        return np.zeros((4, 4))
+
+
+class Good(Base):
+    pass
+
+
+class WrongShape(Base):
+    def step(self, m):
+        return np.zeros(16)
+
+
+class NaNs(Base):
+    def step(self, m):
+        out = np.zeros((4, 4))
+        out[2, 3] = np.nan if self.k > 3 else 0.0
+        self.k += 1
+        return out
+
+
+class Random(Base):
+    def __init__(self, context):
+        super().__init__(context)
+        self.rng = np.random.default_rng()  # unseeded
+
+    def step(self, m):
+        return self.rng.uniform(-0.1, 0.1, (4, 4))
+
+
+class Mutates(Base):
+    def step(self, m):
+        m.alpha[0] += 0.1  # "corrects" the encoder in place
+        return np.zeros((4, 4))
+
+
+class MutatesContext(Base):
+    def step(self, m):
+        self.params.home[0, 0] = 0.5
+        return np.zeros((4, 4))
+
+
+class Raises(Base):
+    def step(self, m):
+        self.k += 1
+        if self.k > 5:
+            raise RuntimeError("lost the plot")
+        return np.zeros((4, 4))
+
+
+class NoBuild(Base):
+    def __init__(self, context):
+        raise KeyError("gain")
+
+
+class Slow(Base):  # 2x the control period a step, on the injected clock
+    def step(self, m):
+        CLOCK.t += 2.0 * self.dt
+        return np.zeros((4, 4))
+
+
+class JustInTime(Base):  # 0.9x
+    def step(self, m):
+        CLOCK.t += 0.9 * self.dt
+        return np.zeros((4, 4))
+'''
+
+
+@pytest.fixture(scope="module")
+def broken(tmp_path_factory):
+    """A folder with the broken controllers and a small scenario beside them; the scenario loaded."""
+    where = tmp_path_factory.mktemp("ctl")
+    write(where / "onramp_broken.py", BROKEN)
+    sc = load_scenario(write(where / "small.toml", SMALL))
+    from hylos_sim.control.loading import load_controller_class
+
+    load_controller_class("onramp_broken:Good", "", where)  # imported: its CLOCK can be injected
+    return where, sc, sys.modules["onramp_broken"].CLOCK
+
+
+@pytest.mark.parametrize("cls, failing", [
+    ("Good", set()),
+    ("WrongShape", {"output", "finite", "deterministic"}),  # the last two: no output to judge
+    ("NaNs", {"finite"}),
+    ("Random", {"deterministic"}),
+    ("Mutates", {"inputs untouched"}),
+    ("MutatesContext", {"inputs untouched"}),
+    ("Raises", {"steps"}),
+    ("NoBuild", {"builds"}),
+    ("Slow", {"step time"}),
+    ("JustInTime", set()),
+])
+def test_check_controller_fails_exactly_the_checks_a_broken_controller_breaks(broken, cls, failing):
+    from hylos_sim.controller_check import check_controller, report
+
+    where, sc, clock = broken
+    heading, checks = check_controller(f"onramp_broken:{cls}", sc, clock=clock)
+    assert {c.name for c in checks if not c.passed} == failing, report(heading, checks)[0]
+    if cls != "NoBuild":
+        assert [c.name for c in checks] == ["builds", "steps", "output", "finite", "deterministic", "inputs untouched", "step time"]
+    text, code = report(heading, checks)
+    assert code == (1 if failing else 0)
+    assert heading.startswith(f"hylos-sim check-controller onramp_broken:{cls} on small (control period 100 ms; 40 synthetic and 10 recorded")
+    if cls == "Slow":
+        assert "median 200 ms, worst 200 ms (200 % of the 100 ms control period)" in text
+
+
+def test_check_controller_command_exit_codes(broken, tmp_path):
+    where, _, _ = broken
+    r = cli("check-controller", "level_hold:LevelHold", "--scenario", REPO / "examples" / "level_hold.toml", cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("hylos-sim check-controller level_hold:LevelHold on level_hold (control period 100 ms; 40 synthetic and 30 recorded")
+    assert [ln.split()[0] for ln in lines[1:-1]] == ["PASS"] * 7 and lines[-1] == "all 7 checks passed"
+    # the working folder is searched: a module beside the user, the default scenario (flat_line)
+    r = cli("check-controller", "onramp_broken:WrongShape", cwd=where, flags=("-P",))
+    assert r.returncode == 1 and "  FAIL  output: " in r.stdout and "shape (16,)" in r.stdout, r.stdout + r.stderr
+    assert r.stdout.splitlines()[-1] == "3 of 7 checks failed: output, finite, deterministic"
+    for args, words in ((["nope_no_module:X"], "cannot import module 'nope_no_module'"),
+                        (["onramp_broken:Good", "--scenario", "no_such"], "no shipped scenario of that name"),
+                        (["onramp_broken:Good", "--set", "run.duration=-1"], "run.duration: must be greater than 0"),
+                        (["not a name"], "must be 'package.module:Name'")):
+        r = cli("check-controller", *args, cwd=where, flags=("-P",))
+        assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr, r.stderr
+        (line,) = r.stderr.strip().splitlines()
+        assert line.startswith("hylos-sim: error: ") and words in line, line
