@@ -195,7 +195,7 @@ def _print_summary(info: dict) -> None:
 
 
 def cmd_inspect(args) -> int:
-    from .files import check_output
+    from .files import check_output, need_matplotlib
     from .record.readback import RecordingReader, plot, summary
 
     from .report import inspect_report, scenario_differences
@@ -203,6 +203,7 @@ def cmd_inspect(args) -> int:
     if args.json:
         check_output(args.json, "--json")
     if args.plot:
+        need_matplotlib(f"--plot {args.plot}")
         check_output(args.plot, "--plot")
         if Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
             raise HylosError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg (got {Path(args.plot).suffix or 'no suffix'!r})")
@@ -269,7 +270,7 @@ def cmd_sweep(args) -> int:
     from . import sweep as sw
 
     from .data import sweep_path
-    from .files import check_output
+    from .files import check_output, need_matplotlib
 
     if args.workers is not None:
         from .machine import cores
@@ -288,6 +289,7 @@ def cmd_sweep(args) -> int:
     if args.address:
         _probe(args.address, "--address", 8786)
     if args.plot:
+        need_matplotlib(f"--plot {args.plot}")  # before the first run, not after the last
         check_output(args.plot, "--plot")
     check_output(out / "runs.jsonl", "--out", create_parent=True)  # it creates the folder
     # the results' files, checked now rather than after the runs
@@ -401,6 +403,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .data import DOCS_DIR  # the docs: the checkout's docs/, or the copy a wheel ships
+
     parser = _Parser(prog="hylos-sim", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=_version_line())
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -415,14 +419,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa); "
                      "with --video no recording is written unless --rrd is given")
-    run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON (docs/json.md)")
+    run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON "
+                     f"(the format: {DOCS_DIR / 'json.md'})")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
     run.add_argument("--quiet", action="store_true", help="print one line: the status and the broken bounds (a stopped run: why, on stderr)")
     run.set_defaults(func=cmd_run)
     ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
     ins.add_argument("recording", help=".rrd file written by hylos-sim run")
     ins.add_argument("--compare", metavar="OTHER.rrd", help="put a second run beside it, with the differences")
-    ins.add_argument("--json", metavar="PATH", help="write the summary as JSON, in the shape of `run --json` (docs/json.md)")
+    ins.add_argument("--json", metavar="PATH", help=f"write the summary as JSON, in the shape of `run --json` ({DOCS_DIR / 'json.md'})")
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
     ins.add_argument("--video", metavar="OUT.mp4", help="film the recorded run (its scenario is run again, the same run bit for bit)")
     ins.set_defaults(func=cmd_inspect)

@@ -29,6 +29,7 @@ MODEL_DIR = ROOT / "models"
 TERRAIN_DIR = ROOT / "terrains"
 SCENARIO_DIR = ROOT / "scenarios"
 SWEEP_DIR = ROOT / "sweeps"
+DOCS_DIR = ROOT / "docs"  # the reference pages (docs/*.md), shipped in the wheel too: `run --help` names them
 
 
 def _shipped(arg: str | Path, folder: Path, what: str) -> Path:

@@ -158,12 +158,23 @@ def write_text(target: str | Path, text: str, what: str = "output") -> None:
             fh.write(text)
 
 
+PLOT_HINT = "pip install matplotlib"  # right for an editable install and a wheel's alike
+
+
+def need_matplotlib(what: str) -> None:
+    """Refuse an option that plots, before any work, when matplotlib is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise HylosError(f"{what}: needs matplotlib, which is not installed: {PLOT_HINT}")
+
+
 def pyplot():
-    """matplotlib's pyplot on the Agg backend, or a one-line error naming the extra to install."""
+    """matplotlib's pyplot on the Agg backend, or a one-line error naming what to install."""
     try:
         import matplotlib
     except ImportError:
-        raise HylosError('plotting needs matplotlib: pip install -e ".[plot]"') from None
+        raise HylosError(f"plotting needs matplotlib: {PLOT_HINT}") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

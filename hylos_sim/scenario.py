@@ -195,7 +195,9 @@ def _with_bases(data: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
     Relative files in a base (``terrain.file``, ``controller.search_path``, a ``terrain.name``
     beside it) are made absolute against the base's folder; a base naming ``controller.class``
     without a ``search_path`` gets its own folder as one; ``controller.search_path`` is dropped
-    where a file names another class without one. ``name`` is each file's own (its stem by default).
+    where a file names another class without one. A ``[path]`` or ``[terrain]`` naming another
+    ``kind`` (or terrain ``name``) than the base's replaces the base's table. ``name`` is each
+    file's own (its stem by default).
     """
     if not isinstance(data, dict) or "base" not in data:
         return data
@@ -225,6 +227,10 @@ def _with_bases(data: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
     ctl = under.get("controller")
     if isinstance(ctl, dict) and "class" in ctl and "search_path" not in ctl:
         under["controller"] = {**ctl, "search_path": str(base.parent)}  # its module: beside the base
+    for table, keys in (("path", ("kind",)), ("terrain", ("kind", "name"))):  # another kind: the table starts afresh
+        mine, theirs = data.get(table), under.get(table)
+        if isinstance(mine, dict) and isinstance(theirs, dict) and any(k in mine and mine[k] != theirs.get(k) for k in keys):
+            under.pop(table)
     ctl = data.get("controller")
     if isinstance(ctl, dict) and "class" in ctl and "search_path" not in ctl and isinstance(under.get("controller"), dict):
         under["controller"] = {k: v for k, v in under["controller"].items() if k != "search_path"}

@@ -72,6 +72,12 @@ def test_bases_chain_and_set_applies_on_the_merged_keys(tmp_path):
     sc = load_scenario(top, {"run.duration": 1.5})
     assert (sc.run.duration, sc.run.seed, sc.path.speed) == (1.5, 7, 0.2)
     assert sc.path.length == load_scenario(SCENARIO_DIR / "flat_line.toml").path.length
+    # a [path] or [terrain] of another kind starts afresh: the base's line keys mean nothing to waypoints
+    other = write(tmp_path / "turn.toml", 'base = "sub/mid.toml"\n[path]\nkind = "waypoints"\npoints = [[0.0, 0.0, 90.0]]\n'
+                  '[terrain]\nkind = "slope"\npitch_deg = 3.0\nsize = [12.0, 6.0]\n')
+    sc = load_scenario(other)
+    assert sc.path.kind == "waypoints" and sc.path.speed != 0.2  # mid's speed: gone with its table
+    assert sc.terrain.kind == "slope" and sc.terrain.size == [12.0, 6.0] and sc.run.duration == 2.0
 
 
 @pytest.mark.parametrize("files, words", [
@@ -363,3 +369,94 @@ def test_check_controller_command_exit_codes(broken, tmp_path):
         assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr, r.stderr
         (line,) = r.stderr.strip().splitlines()
         assert line.startswith("hylos-sim: error: ") and words in line, line
+
+
+# --- the README's "Bring your own controller", as printed ------------------------------------------
+
+def readme_blocks(title: str = "## Bring your own controller") -> list[tuple[str, str]]:
+    """(language, code) of the fenced blocks in one section of README.md, in order."""
+    text = (REPO / "README.md").read_text()
+    section = text[text.index(title):]
+    section = section[:section.index("\n## ", len(title))]
+    blocks, lang, lines = [], None, []
+    for line in section.splitlines():
+        if line.startswith("```"):
+            if lang is None:
+                lang, lines = line[3:].strip(), []
+            else:
+                blocks.append((lang, "\n".join(lines) + "\n"))
+                lang = None
+        elif lang is not None:
+            lines.append(line)
+    return blocks
+
+
+def test_the_readme_controller_section_runs_as_printed(tmp_path):
+    """Each python or TOML block names its file in its first line (``# my_controller.py``): the
+    test saves it there, as a user would, runs the bash block's commands in that folder (the
+    ``hylos-sim`` script: ``python -P``, no PYTHONPATH for the user's module), then the Python
+    script. Nothing is shortened from outside: the scenario's own ``run.duration`` (20 s) is the
+    run's."""
+    blocks = readme_blocks()
+    assert [lang for lang, _ in blocks] == ["python", "toml", "bash", "python"]
+    files = {}
+    for lang, code in blocks:
+        if lang in ("python", "toml"):
+            name = code.splitlines()[0].removeprefix("# ").split(":")[0].strip()
+            assert name.endswith(f".{'py' if lang == 'python' else 'toml'}"), code.splitlines()[0]
+            files[name] = write(tmp_path / name, code)
+    assert sorted(files) == ["my_controller.py", "my_scenario.toml", "run_mine.py"]
+    commands = [ln.split("#")[0].split() for ln in blocks[2][1].splitlines() if ln.strip()]
+    assert [c[:2] for c in commands] == [["hylos-sim", "check-controller"], ["hylos-sim", "run"]]
+    check = cli(*commands[0][1:], cwd=tmp_path, flags=("-P",))
+    assert check.returncode == 0 and check.stdout.splitlines()[-1] == "all 7 checks passed", check.stdout + check.stderr
+    run = cli(*commands[1][1:], cwd=tmp_path, flags=("-P",))
+    assert run.returncode == 0, run.stderr
+    assert "controller my_controller:MyController" in run.stderr.splitlines()[0]
+    assert "my_scenario: 20.0 s simulated" in run.stdout and "recording: my_scenario.rrd" in run.stdout
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    api = subprocess.run([sys.executable, "run_mine.py"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300)
+    assert api.returncode == 0, api.stderr
+    status, pitch = api.stdout.split()
+    assert status == "complete" and float(pitch) >= 0.0
+    assert (tmp_path / "mine.rrd").stat().st_size > 1000
+
+
+def test_gitignore_covers_what_the_readme_commands_write(tmp_path):
+    """Every output a README command names (--json, --video, --plot, --rrd, --out, pip's -w) and
+    the recordings runs write by default is ignored by git in the checkout; no tracked file is."""
+    import re
+    import shutil
+
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    text = (REPO / "README.md").read_text()
+    names = {m.group(2) + ("/x" if m.group(1) in ("--out", "-w") else "")  # a folder: a file in it
+             for m in re.finditer(r"(--json|--video|--plot|--rrd|--out|-w) ([\w./-]+)", text)} - {"-", "needs"}
+    names |= {f"{m.group(1)}.rrd" for m in re.finditer(r"hylos-sim run (?:scenarios/)?(\w+)(?:\.toml)?(?![^\n`]*--no-rrd)", text)}
+    assert {"m.json", "out.json", "out.mp4", "seeds.png", "dist/x", "paper_slopes.rrd", "my_scenario.rrd"} <= names, names
+    r = subprocess.run(["git", "check-ignore", "--no-index", "-v", "-n", *names], cwd=REPO, capture_output=True, text=True)
+    unignored = [ln.split("\t")[1] for ln in r.stdout.splitlines() if ln.startswith("::")]
+    assert not unignored, f"not in .gitignore: {unignored}"
+    tracked = subprocess.run(["git", "ls-files", "-ci", "--exclude-standard"], cwd=REPO, capture_output=True, text=True)
+    assert tracked.stdout == "", tracked.stdout
+
+
+@pytest.mark.parametrize("command", ["sweep", "inspect"])
+def test_plot_without_matplotlib_is_refused_before_any_run(tmp_path, capsys, monkeypatch, command):
+    """Hidden matplotlib (as a fresh install without it): one line with a hint that works for an
+    editable install and a wheel's alike, exit 2, before a run starts or a file is made."""
+    write(tmp_path / "s.toml", SMALL)
+    write(tmp_path / "sw.toml", '[sweep]\nscenario = "s.toml"\n[vary]\n"run.seed" = [1, 2]\n')
+    before = sorted(p.name for p in tmp_path.iterdir())
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.chdir(tmp_path)
+    import hylos_sim.sweep.engine as engine
+
+    monkeypatch.setattr(engine.SweepRun, "execute", lambda *a, **k: pytest.fail("a run started"))
+    args = ["sweep", "sw.toml", "--csv", "--plot", "seeds.png", "--workers", "1"] if command == "sweep" else \
+        ["inspect", "any.rrd", "--plot", "p.png"]
+    assert main(args) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("hylos-sim: error: --plot ") and line.endswith(".png: needs matplotlib, which is not installed: pip install matplotlib"), line
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

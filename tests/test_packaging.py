@@ -74,6 +74,8 @@ def test_wheel_installs_and_runs_a_shipped_scenario_from_an_empty_folder(tmp_pat
         shipped = {p.relative_to(REPO / folder).as_posix() for p in (REPO / folder).iterdir() if p.is_file()}
         inside = {n.split("/", 3)[3] for n in names if n.startswith(f"hylos_sim/_data/{folder}/")}
         assert shipped <= inside, f"{folder}: missing from the wheel: {sorted(shipped - inside)}"
+    pages = {p.name for p in (REPO / "docs").iterdir() if p.suffix in (".md", ".png")}  # the docs, not the clip
+    assert pages and pages <= {n.split("/", 3)[3] for n in names if n.startswith("hylos_sim/_data/docs/")}
 
     py = _venv_with_this_site_packages(tmp_path / "venv")
     r = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
@@ -100,6 +102,12 @@ def test_wheel_installs_and_runs_a_shipped_scenario_from_an_empty_folder(tmp_pat
     r = run("run", "heightmap_hill", "--set", "run.duration=0.3", "--no-rrd", "--quiet")  # a relative .npy
     assert r.returncode == 0, r.stderr
     assert sorted(empty.iterdir()) == []
+
+    # run --help's pointer to the JSON format names the installed copy (there is no public URL to name)
+    r = subprocess.run([str(exe), "run", "--help"], capture_output=True, text=True, cwd=empty, env={**env, "COLUMNS": "1000"})
+    pointer = Path(r.stdout.split("(the format: ")[1].split(")")[0])
+    assert pointer.name == "json.md" and pointer.resolve().is_relative_to(venv) and pointer.is_file(), r.stdout
+    assert pointer.read_text() == (REPO / "docs" / "json.md").read_text()
 
     r = run("list")
     assert r.returncode == 0, r.stderr
