@@ -16,22 +16,11 @@ import pytest
 from hylos_sim.cli import main, real_time
 from hylos_sim.errors import ConfigError
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
+from test_scenario import MINIMAL
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER = "hylos_sim.control.paper:PaperController"
-SMALL = """
-[run]
-duration = 1.0
-[terrain]
-kind = "flat"
-size = [6.0, 4.0]
-cell = 0.1
-[start]
-x = -2.0
-[path]
-kind = "line"
-length = 1.0
-"""
+SMALL = MINIMAL.replace("duration = 5.0", "duration = 1.0")  # a flat 6 x 4 m terrain, a 1 m line
 ZEROS = "import numpy as np\n\nclass {name}:\n    def __init__(self, context):\n        pass\n\n    def step(self, m):\n        return np.zeros((4, 4))\n"
 
 
