@@ -88,13 +88,27 @@ class _Recorder:
         return self.inner.step(m)
 
 
+class _Still:
+    """Stands in while the simulation is built, so that its controller is built apart (below)."""
+
+    def step(self, m):
+        return np.zeros((4, 4))
+
+
 def recorded_measurements(sc: Scenario, seconds: float = RECORDED_S):
     """(measurements, the simulation): what the sensors read in the first ``seconds`` of the
-    scenario run with its own controller (fewer if that run stops)."""
-    from .sim.simulation import Simulation
+    scenario run with its own controller (fewer if that run stops; none if it cannot be built,
+    which is the check's to report when it is the controller checked)."""
+    from .sim.simulation import Simulation, _check_force_sensing
 
-    sim = Simulation(sc)
-    rec = sim.controller = _Recorder(sim.controller)
+    _check_force_sensing(sc)
+    sim = Simulation(sc, controller=_Still())
+    context = {"params": sim.params, "path": sim.path, "dt": 1.0 / sc.run.control_rate}
+    try:
+        own = build_controller(sc.controller, context, sc.source, sc.controller_search_dir)
+    except ConfigError:
+        return [], sim
+    rec = sim.controller = _Recorder(own)
     try:
         for _ in range(min(sim.n_ticks, int(round(seconds * sc.run.control_rate)))):
             sim.step_control()
