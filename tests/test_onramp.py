@@ -449,3 +449,14 @@ def test_plot_without_matplotlib_is_refused_before_any_run(tmp_path, capsys, mon
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("hylos-sim: error: --plot ") and line.endswith(".png: needs matplotlib, which is not installed: pip install matplotlib"), line
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_check_controller_on_a_scenario_naming_the_class_that_cannot_be_built(broken):
+    """The recording run builds the scenario's own controller too: when that is the one checked
+    and it cannot be built, the report says so (exit 1), as for any other scenario."""
+    from hylos_sim.controller_check import check_controller, report
+
+    where, _, clock = broken
+    sc = load_scenario(where / "small.toml", {"controller.class": "onramp_broken:NoBuild", "controller.search_path": str(where)})
+    text, code = report(*check_controller("onramp_broken:NoBuild", sc, clock=clock))
+    assert code == 1 and "  FAIL  builds: onramp_broken:NoBuild could not be built: KeyError: 'gain'" in text, text
