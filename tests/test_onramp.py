@@ -106,6 +106,7 @@ def test_relative_files_in_a_base_resolve_beside_the_base(tmp_path, monkeypatch)
     work.mkdir()
     monkeypatch.chdir(work)
     sc = load_scenario(write(tmp_path / "mine" / "a.toml", 'base = "../lib/hm.toml"\n[run]\nduration = 0.5\n'))
+    lib = lib.resolve()  # the loader's paths are resolved (tmp_path may sit behind a symlink)
     assert sc.terrain.kind == "heightmap" and Path(sc.terrain.file) == lib / "ground.npy"
     assert sc.controller_search_dir == lib and sc.controller.cls == "onramp_base_ctl:Zeros"
     from hylos_sim.sim.run import run_scenario
@@ -116,7 +117,7 @@ def test_relative_files_in_a_base_resolve_beside_the_base(tmp_path, monkeypatch)
     # a file that names its own class searches its own folder, not the base's
     write(tmp_path / "mine" / "onramp_own_ctl.py", ZEROS.format(name="Own"))
     sc = load_scenario(write(tmp_path / "mine" / "c.toml", 'base = "../lib/hm.toml"\n[controller]\nclass = "onramp_own_ctl:Own"\n'))
-    assert sc.controller_search_dir == tmp_path / "mine"
+    assert sc.controller_search_dir == (tmp_path / "mine").resolve()
 
 
 # --- the working folder on the controller search path -------------------------------------------
@@ -129,7 +130,7 @@ def test_a_module_in_the_working_folder_is_found_without_pythonpath(tmp_path):
     sc = write(tmp_path / "scenarios" / "s.toml", SMALL + '[controller]\nclass = "onramp_cwd_ctl:Here"\n')
     r = cli("run", sc, "--rrd", "a.rrd", "--json", "a.json", "--quiet", cwd=work, flags=("-P",))
     assert r.returncode == 0, r.stderr
-    assert json.loads((work / "a.json").read_text())["as_run"]["controller"]["search_path"] == str(work)
+    assert Path(json.loads((work / "a.json").read_text())["as_run"]["controller"]["search_path"]) == work.resolve()
     other.mkdir()  # the recording says where the module was found: a replay from elsewhere finds it
     r = cli("run", "--from-rrd", work / "a.rrd", "--no-rrd", "--quiet", cwd=other, flags=("-P",))
     assert r.returncode == 0, r.stderr
