@@ -74,6 +74,8 @@ def cli(capsys):
     def call(*args):
         try:
             code = main([str(a) for a in args])
+        except SystemExit as exc:  # argparse's usage errors: the exit code a subprocess would give
+            code = exc.code
         finally:
             for s, h in saved.items():
                 signal.signal(s, h)
