@@ -36,6 +36,7 @@ class ScenarioCheck:
     scenario: Any  # the Scenario, loaded with the check's overrides
     seeds: list[int]
     overrides: dict = field(default_factory=dict)  # the check's --set overrides
+    sets: list[str] | None = None  # the --set words as the user gave them (for the reproduce command)
     rows: list[dict] = field(default_factory=list)  # a run's row per seed (sweep.runs), in seed order
     gates: list[GateResult] = field(default_factory=list)
     baseline: dict | None = None  # compare()'s entry for this scenario
@@ -58,7 +59,8 @@ class ScenarioCheck:
 
     def reproduce(self, seed: int) -> str:
         """The one command that runs seed ``seed`` again."""
-        sets = [f"{k}={_toml(v)}" for k, v in self.point(seed).items()]
+        given = self.sets if self.sets is not None else [f"{k}={_toml(v)}" for k, v in self.overrides.items()]
+        sets = given + [f"{k}={_toml(v)}" for k, v in seed_overrides(self.scenario, seed).items()]
         return "hylos-sim run " + shlex.quote(self.label) + "".join(f" --set {shlex.quote(s)}" for s in sets)
 
     def as_run(self) -> dict:
@@ -96,8 +98,9 @@ def resolve(items: list[str]) -> list[tuple[str, Path]]:
     return out
 
 
-def prepare(items: list[str], seeds: int | None, overrides: dict) -> list[ScenarioCheck]:
-    """Load every scenario with the overrides (bad input: one ConfigError line, before anything runs)."""
+def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str] | None = None) -> list[ScenarioCheck]:
+    """Load every scenario with the overrides (bad input: one ConfigError line, before anything runs);
+    ``sets``: the overrides as the user typed them, for the reproduce commands."""
     from .scenario import load_scenario
 
     checks = []
@@ -106,7 +109,7 @@ def prepare(items: list[str], seeds: int | None, overrides: dict) -> list[Scenar
         n = seeds if seeds is not None else (sc.bounds.seeds.count if sc.bounds.seeds is not None else 1)
         if not (sc.bounds.max or sc.bounds.min or sc.bounds.seeds):
             raise ConfigError(str(path), "bounds", "has no bounds to check: give [bounds.max], [bounds.min] or [bounds.seeds]")
-        c = ScenarioCheck(label, path, sc, list(range(n)), dict(overrides))
+        c = ScenarioCheck(label, path, sc, list(range(n)), dict(overrides), sets=list(sets) if sets is not None else None)
         for k in c.seeds:
             load_scenario(path, c.point(k))  # a seed's overrides must make a scenario too
         checks.append(c)
@@ -348,7 +351,7 @@ def command(args) -> int:
     if [p for _, p in outputs].count("-") > 1:
         raise HylosError("only one of --junit, --markdown, --json, --save-baseline can be - (standard output)")
     base = _read_baseline(Path(args.baseline)) if args.baseline else None
-    checks = prepare(args.scenarios, args.seeds, overrides)
+    checks = prepare(args.scenarios, args.seeds, overrides, args.set or [])
     out_dir = Path(args.out)
     if not args.no_rrd:
         if out_dir.exists() and not out_dir.is_dir():

@@ -1,14 +1,21 @@
-"""The headless regression suite: every scenario in scenarios/ runs and keeps its [bounds].
+"""The headless regression suite: every scenario in scenarios/ keeps its gates with the paper's controller.
+
+Through ``run --check`` (one run, seed 0: its per-run ``[bounds]``) and over its seeds through
+:mod:`hylos_sim.testing` (the judgement of ``hylos-sim check``: the per-run bounds on every seed and
+the ``[bounds.seeds]`` gates on the distribution). That every deliberately broken controller fails
+every scenario: ``tests/test_broken_controllers.py``.
 
 A scenario with ``[bounds.posture_off]`` runs a second time with ``controller.posture = false``
 and must break what posture control buys (e.g. the platform follows the ground): a change that
 disables the posture loop fails here. A failure names the bound, the value and when it broke.
 """
 
+import json
+
 import numpy as np
 import pytest
 
-from hylos_sim import Simulation
+from hylos_sim import Simulation, testing
 from hylos_sim.sim.metrics import check_bounds, compute_series
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario
 
@@ -28,12 +35,21 @@ def _assert_bounds(label, metrics, series, bmax, bmin):
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_scenario_keeps_its_bounds(path):
+def test_scenario_keeps_its_bounds_through_run_check(cli, path, tmp_path):
     sc = load_scenario(path)
-    assert sc.bounds.max or sc.bounds.min, f"{path.stem} has no [bounds] to enforce"
-    sim, metrics, series = _run(path)
-    _assert_bounds(path.stem, metrics, series, sc.bounds.max, sc.bounds.min)
-    assert all(np.isfinite(v) for v in metrics.values()), metrics
+    assert sc.bounds.max and sc.bounds.min, f"{path.stem} needs [bounds.max] and [bounds.min] (posture and progress)"
+    assert "progress_ratio" in sc.bounds.min and "tracking_error_max_m" in sc.bounds.max, f"{path.stem} bounds no task"
+    code, out, err = cli("run", path, "--no-rrd", "--quiet", "--check", "--json", tmp_path / "r.json")
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert code == 0, f"{path.stem}: exit {code}: {[b for b in report['bounds'] if not b['passed']]} {err[-300:]}"
+    assert all(v is not None and np.isfinite(v) for v in report["metrics"].values()), report["metrics"]
+
+
+@pytest.mark.parametrize("scenario", testing.scenarios())
+def test_scenario_keeps_its_gates_over_its_seeds(scenario):
+    check = testing.assert_gates(scenario)
+    assert len(check.seeds) == load_scenario(check.path).bounds.seeds.count >= 20
+    assert {g.statistic for g in check.gates} >= {"every seed", "median"}
 
 
 @pytest.mark.parametrize("path", [p for p in SCENARIOS if load_scenario(p).bounds.posture_off], ids=lambda p: p.stem)
