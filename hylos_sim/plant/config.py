@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from ..config import Config, field
+from ..errors import ConfigError
 
 
 @dataclass
@@ -65,6 +66,15 @@ class EffortConfig(Config):
 
 
 @dataclass
+class CurrentConfig(Config):
+    """The motor currents (``measurement.currents``), as the amplifiers' current sensors give them:
+    filled under ``plant.servo = "dcmotor"`` only (None otherwise)."""
+
+    noise: float = field(0.01, unit="A", doc="white noise std on each motor current (0: the simulator's exact currents)",
+                         ge=0.0, le=10.0)
+
+
+@dataclass
 class SensorsConfig(Config):
     inclinometer: InclinometerConfig = dataclasses.field(default_factory=InclinometerConfig)
     encoders: EncoderConfig = dataclasses.field(default_factory=EncoderConfig)
@@ -72,6 +82,7 @@ class SensorsConfig(Config):
     force: ForceConfig = dataclasses.field(default_factory=ForceConfig)
     imu: ImuConfig = dataclasses.field(default_factory=ImuConfig)
     efforts: EffortConfig = dataclasses.field(default_factory=EffortConfig)
+    currents: CurrentConfig = dataclasses.field(default_factory=CurrentConfig)
 
 
 @dataclass
@@ -80,6 +91,20 @@ class PlantConfig(Config):
 
     suspension_stiffness: float | None = field(None, unit="N/m", doc="each leg's suspension along the shank (0: rigid legs, an idealisation; default: models/hylos.xml)", ge=0.0, le=1e6)
     suspension_damping: float | None = field(None, unit="N s/m", doc="each leg's suspension damping (default: models/hylos.xml)", ge=0.0, le=1e5)
-    servo: str = field("model", doc="'model': the gearmotor servos of models/hylos.xml; 'ideal' (an idealisation): the old "
-                       "plant's servos, no velocity-loop filter, kv 300 on the legs, armature 0.05, the old limits",
-                       choices=("model", "ideal"))
+    servo: str = field("first_order", doc="'first_order' (the default): the gearmotor servos of models/hylos.xml, a 10 ms "
+                       "first-order velocity loop with fixed speed and torque limits ('model': its old name); 'dcmotor': "
+                       "MuJoCo's DC motor from the datasheet figures of models/servos.toml (torque-speed line, current "
+                       "limit, winding temperature); 'ideal' (an idealisation): the old plant's servos, no velocity-loop "
+                       "filter, kv 300 on the legs, armature 0.05, the old limits",
+                       choices=("first_order", "model", "dcmotor", "ideal"))
+    supply_voltage: float | None = field(None, unit="V", doc="'dcmotor': the battery's voltage (a weak battery lowers "
+                                         "the speed limit; default: models/servos.toml, 24 V)", gt=0.0, le=100.0)
+    ambient_temperature: float | None = field(None, unit="degC", doc="'dcmotor': the air around the motors, where the "
+                                              "winding temperature starts (default: models/servos.toml, 25 C)",
+                                              ge=-40.0, le=100.0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        for key in ("supply_voltage", "ambient_temperature"):
+            if getattr(self, key) is not None and self.servo != "dcmotor":
+                where = f"{prefix}.{key}" if prefix else key
+                raise ConfigError(source, where, f"applies to servo = 'dcmotor' only (servo is {self.servo!r})")

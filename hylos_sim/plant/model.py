@@ -6,6 +6,10 @@ controller's kinematic parameters are read here from the compiled model.
 
 from __future__ import annotations
 
+import math
+import tomllib
+from dataclasses import dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
@@ -18,6 +22,7 @@ from ..world.terrain import Terrain
 
 ROBOT_XML = MODEL_DIR / "hylos.xml"
 SCENE_XML = MODEL_DIR / "scene.xml"
+SERVOS_TOML = MODEL_DIR / "servos.toml"  # the DC motor servos' datasheet figures (plant.servo = "dcmotor")
 
 
 def joint_names() -> list[str]:
@@ -52,8 +57,11 @@ def build_model(terrain: Terrain | None, physics_dt: float, sample_steps: int = 
         stiffness = j.stiffness if plant.suspension_stiffness is None else plant.suspension_stiffness
         damping = j.damping if plant.suspension_damping is None else plant.suspension_damping
         set_compliance(spec, float(np.ravel(stiffness)[0]), float(np.ravel(damping)[0]))
-    if plant is not None and getattr(plant, "servo", "model") == "ideal":
+    servo = getattr(plant, "servo", "first_order")
+    if servo == "ideal":
         ideal_servos(spec)
+    elif servo == "dcmotor":
+        dcmotor_servos(spec, plant.supply_voltage, plant.ambient_temperature, physics_dt)
     if not unread:
         for name in UNREAD_SENSORS:
             spec.delete(spec.sensor(name))
@@ -91,6 +99,176 @@ def ideal_servos(spec: mujoco.MjSpec) -> None:
             arm[:] = 0.0
             arm[0] = armature
             jt.armature = arm if arm.size > 1 else float(arm[0])
+
+
+JOINT_CLASS = {"alpha": "hip", "beta": "knee", "gamma": "steer", "omega": "wheel"}  # models/hylos.xml's classes
+
+
+@dataclass(frozen=True)
+class DcServo:
+    """One joint class's DC motor servo, seen from the gear's output (docs/plant.md, "Servos as DC
+    motors"): the motor's constants through the gear (ratio N, efficiency eta), so that
+    ``K = N kM`` and ``R = R_motor / eta`` put the gear output's torque-speed line where the
+    datasheet puts it (no-load speed V / (N kM), stall torque eta N kM V / R_motor).
+
+    The current a current sensor reads is the motor's: ``i = torque / (eta K)``.
+    """
+
+    joint_class: str
+    motor: str
+    ratio: float
+    efficiency: float
+    K: float  # V s/rad = N m/A at the output: N kM
+    R: float  # ohm seen at the output: R_motor / eta
+    resistance: float  # ohm, the motor's terminal resistance
+    inductance: float  # H
+    armature: float  # kg m^2: rotor inertia x N^2
+    torque_limit: float  # N m at the output: eta N kM x the current limit
+    current_limit: float  # A, the amplifier's current limit
+    thermal_resistance: float  # K/W, winding to housing (the motor's figure)
+    thermal_time_constant: float  # s, the winding's
+    tempcoef: float  # 1/K
+    reftemp: float  # degC
+
+    def no_load_speed(self, voltage: float) -> float:
+        """rad/s at the output with no load: V / K."""
+        return voltage / self.K
+
+    def stall_torque(self, voltage: float) -> float:
+        """N m at the output at stall: K V / R (above the current limit: never delivered)."""
+        return self.K * voltage / self.R
+
+    def speed_at(self, torque: float, voltage: float) -> float:
+        """rad/s on the torque-speed line: (V - R torque / K) / K."""
+        return (voltage - self.R * torque / self.K) / self.K
+
+    def current(self, torque):
+        """A drawn by the motor for an output torque (the gear loses 1 - eta of the motor's torque)."""
+        return np.asarray(torque) / (self.efficiency * self.K)
+
+
+@dataclass(frozen=True)
+class DcFigures:
+    """models/servos.toml, read: the supply, the velocity loop's design figures and each class's servo."""
+
+    voltage: float
+    ambient: float
+    loop_rate: float
+    loop_delay_samples: float
+    phase_margin_deg: float
+    servos: dict  # joint class -> DcServo
+
+    def crossover(self) -> float:
+        """rad/s, the velocity loop's crossover: the phase margin left by the loop's delay
+        (docs/plant.md): omega_c = (90 deg - margin) / delay."""
+        delay = self.loop_delay_samples / self.loop_rate
+        return math.radians(90.0 - self.phase_margin_deg) / delay
+
+
+@lru_cache(maxsize=None)
+def dc_figures(path: str = str(SERVOS_TOML)) -> DcFigures:
+    """Read the DC motor servos' datasheet figures (:data:`SERVOS_TOML`)."""
+    with open(path, "rb") as f:
+        data = tomllib.load(f)
+    servos = {}
+    for cls, j in data["joint"].items():
+        mo = data["motor"][j["motor"]]
+        n, eta = float(j["ratio"]), float(j["efficiency"])
+        km, r = float(mo["torque_constant"]), float(mo["resistance"])
+        i_max = float(j["current_limit"]) * float(mo["nominal_torque"]) / km
+        servos[cls] = DcServo(
+            joint_class=cls, motor=j["motor"], ratio=n, efficiency=eta, K=n * km, R=r / eta, resistance=r,
+            inductance=float(mo["inductance"]), armature=float(mo["rotor_inertia"]) * n * n,
+            torque_limit=eta * n * km * i_max, current_limit=i_max,
+            thermal_resistance=float(mo["thermal_resistance_winding"]),
+            thermal_time_constant=float(mo["thermal_time_constant_winding"]),
+            tempcoef=float(mo["tempcoef"]), reftemp=float(mo["reftemp"]))
+    sup, loop = data["supply"], data["loop"]
+    return DcFigures(voltage=float(sup["voltage"]), ambient=float(sup["ambient"]),
+                     loop_rate=float(loop["sample_rate"]), loop_delay_samples=float(loop["delay_samples"]),
+                     phase_margin_deg=float(loop["phase_margin_deg"]), servos=servos)
+
+
+def _load_inertia(spec: mujoco.MjSpec, joint: str) -> float:
+    """kg m^2 about ``joint`` of the links it moves (at the home posture), without the rotor's
+    armature: the rest of the inertia the velocity loop drives (docs/plant.md)."""
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    dof = m.joint(joint).dofadr[0]
+    e, col = np.zeros(m.nv), np.zeros(m.nv)
+    e[dof] = 1.0
+    mujoco.mj_mulM(m, d, col, e)  # the mass matrix's column of this joint
+    return float(col[dof] - m.dof_armature[dof])
+
+
+def dcmotor_servos(spec: mujoco.MjSpec, voltage: float | None = None, ambient: float | None = None,
+                   physics_dt: float = 0.001) -> None:
+    """The servos as MuJoCo DC motors (``plant.servo = "dcmotor"``), from models/servos.toml.
+
+    Each actuator becomes a ``dcmotor`` (``set_to_dcmotor``) with the output-side constants of
+    :class:`DcServo`, the amplifier's current limit as ``saturation`` (its torque at the output),
+    the rotor's inertia as the actuator's armature (the joint's own armature, the same figure in
+    models/hylos.xml, is cleared), the thermal model on (winding to housing; the housing taken at
+    the ambient temperature), and the velocity loop as the motor's embedded controller: input
+    ``vel``, ``kd`` = the joint's inertia x the crossover of :meth:`DcFigures.crossover`, its
+    drive voltage clamped at the supply. ``ctrlrange`` is the speed on the torque-speed line at
+    the current limit (what the controller reads as the speed limit). No inductance: the
+    windings' electrical time constants (0.1-0.2 ms) are below the 1 ms step.
+    """
+    fig = dc_figures()
+    v = fig.voltage if voltage is None else float(voltage)
+    ta = fig.ambient if ambient is None else float(ambient)
+    wc = fig.crossover()
+    inertia = {}
+    for leg in LEGS:
+        for j in JOINTS:
+            name = f"{leg}_{j}"
+            jt = spec.joint(name)
+            arm = np.array(jt.armature, float).ravel()
+            arm[:] = 0.0
+            jt.armature = arm if arm.size > 1 else 0.0
+    for j in JOINTS:  # the same on every leg (mirrored): measure the front left's
+        inertia[j] = _load_inertia(spec, f"{LEGS[0]}_{j}")
+    for leg in LEGS:
+        for j in JOINTS:
+            sv = fig.servos[JOINT_CLASS[j]]
+            kd = (inertia[j] + sv.armature) * wc
+            speed = sv.speed_at(sv.torque_limit, v)
+            if speed <= 0:
+                raise ValueError(f"supply voltage {v:g} V cannot turn a {sv.joint_class} at its current limit")
+            # thermal: MuJoCo heats by R i^2 with R and i seen at the output (R / eta, eta i_motor), eta
+            # times the motor's copper loss: its thermal resistance / eta keeps the temperature the motor's
+            a = spec.actuator(f"{leg}_{j}")
+            a.set_to_dcmotor(motorconst=[sv.K, sv.K], resistance=sv.R, saturation=[sv.torque_limit, 0.0, 0.0],
+                             controller=[0.0, 0.0, kd, 0.0, 0.0, v],
+                             thermal=[sv.thermal_resistance / sv.efficiency, 0.0, sv.thermal_time_constant,
+                                      sv.tempcoef, sv.reftemp, ta],
+                             ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_VEL))
+            a.armature = sv.armature
+            a.ctrlrange = [-speed, speed]
+            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+
+def dc_servos_of(m: mujoco.MjModel) -> list | None:
+    """Each actuator's :class:`DcServo` in actuator order (:func:`joint_names`), or None when the
+    model's servos are not DC motors."""
+    names = joint_names()
+    if any(m.actuator_gaintype[m.actuator(n).id] != mujoco.mjtGain.mjGAIN_DCMOTOR for n in names):
+        return None
+    fig = dc_figures()
+    return [fig.servos[JOINT_CLASS[n.split("_")[1]]] for n in names]
+
+
+def dc_motor_current(m: mujoco.MjModel, force: np.ndarray) -> np.ndarray | None:
+    """Motor currents (A) from the servos' output torques ``force`` (..., 16) in actuator order;
+    None when the model's servos are not DC motors."""
+    servos = dc_servos_of(m)
+    if servos is None:
+        return None
+    scale = np.array([1.0 / (s.efficiency * s.K) for s in servos])
+    return np.asarray(force) * scale
 
 
 SUSPENSION = "{leg}_susp"  # the slide joint along each shank (models/README.md, "Compliance")
