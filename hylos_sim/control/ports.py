@@ -52,6 +52,9 @@ class Measurement:
             the scenario enables it.
         efforts: (4, 4) N m or None: the servos' output torques (alpha, beta, gamma, omega per
             leg), as a motor-current sensor gives them; the plant fills it every tick.
+        currents: (4, 4) A or None: the motor currents (alpha, beta, gamma, omega per leg), as the
+            amplifiers' current sensors give them (``sensors.currents.noise``), where the servos
+            are DC motors (``plant.servo = "dcmotor"``); None under the other servo options.
     """
 
     time: float
@@ -67,6 +70,7 @@ class Measurement:
     gyro: np.ndarray | None = None
     accel: np.ndarray | None = None
     efforts: np.ndarray | None = None
+    currents: np.ndarray | None = None
 
 
 class ReferencePathLike(Protocol):

@@ -261,14 +261,11 @@ def dc_servos_of(m: mujoco.MjModel) -> list | None:
     return [fig.servos[JOINT_CLASS[n.split("_")[1]]] for n in names]
 
 
-def dc_motor_current(m: mujoco.MjModel, force: np.ndarray) -> np.ndarray | None:
-    """Motor currents (A) from the servos' output torques ``force`` (..., 16) in actuator order;
-    None when the model's servos are not DC motors."""
+def dc_current_scale(m: mujoco.MjModel) -> np.ndarray | None:
+    """(16,) A per N m, actuator order: the motor current per output torque, 1 / (eta K); None
+    when the model's servos are not DC motors."""
     servos = dc_servos_of(m)
-    if servos is None:
-        return None
-    scale = np.array([1.0 / (s.efficiency * s.K) for s in servos])
-    return np.asarray(force) * scale
+    return None if servos is None else np.array([1.0 / (s.efficiency * s.K) for s in servos])
 
 
 SUSPENSION = "{leg}_susp"  # the slide joint along each shank (models/README.md, "Compliance")

@@ -10,6 +10,8 @@
 * :class:`ForceSensors`: 3-axis wheel-ground force at each wheel, in the platform frame.
 * the servos' output torques (``measurement.efforts``, a motor-current sensor's reading):
   ``d.actuator_force`` plus white noise ``sensors.efforts.noise`` (N m).
+* the motor currents (``measurement.currents``, DC motor servos only): the servos' torques over
+  eta K (the motor's current behind its gear) plus white noise ``sensors.currents.noise`` (A).
 
 MuJoCo's sensor ``noise`` attribute does nothing since 3.1.4: noise is added here, from one
 seeded ``np.random.Generator``.
@@ -23,7 +25,7 @@ import numpy as np
 
 from ..control.kinematics import GRAVITY, LEGS, euler_from_matrix
 from ..control.ports import Measurement
-from .model import Indices
+from .model import Indices, dc_current_scale, dc_servos_of
 from .config import SensorsConfig
 from .views import DataViews, grid_view
 
@@ -367,6 +369,9 @@ class SensorSuite:
         self.effort_noise = cfg.efforts.noise
         self.effort_rng = rng.spawn(1)[0] if cfg.efforts.noise > 0 else None
         self._effort_draws = None if self.effort_rng is None else NormalBlocks(self.effort_rng, scale=cfg.efforts.noise)
+        # the motor currents (DC motor servos only): torque / (eta K) per servo, their noise from a
+        # stream of their own, spawned after the torques' (which stays what it was)
+        current_rng = rng.spawn(1)[0] if dc_servos_of(m) is not None else None
         rng = NormalBlocks(rng)
         use_imu = cfg.imu.enabled or cfg.inclinometer.mode == "complementary"
         self.imu = Imu(cfg.imu, sample_dt, rng) if use_imu else None
@@ -376,6 +381,11 @@ class SensorSuite:
         self.localisation = Localisation(cfg.localisation, rng)
         self.force = ForceSensors(m, cfg.force, rng) if cfg.force.enabled else None
         self._views = DataViews(lambda d, idx: (d.actuator_force, idx.ctrl_slice))
+        # the motor currents (DC motor servos only): torque / (eta K) per servo, with noise from a
+        # stream of their own, spawned after the torques' (so that theirs is what it was)
+        self.current_scale = None if current_rng is None else dc_current_scale(m).reshape(4, 4)
+        self._current_draws = (NormalBlocks(current_rng, scale=cfg.currents.noise)
+                               if current_rng is not None and cfg.currents.noise > 0 else None)
 
     def feed(self, v: np.ndarray, R: np.ndarray, w: np.ndarray | None = None) -> None:
         """IMU samples taken since the last read (see :meth:`Inclinometer.feed`)."""
@@ -391,6 +401,11 @@ class SensorSuite:
             gyro, accel = self.imu.gyro.copy(), self.imu.accel.copy()
         torques, servos = self._views.get(d, idx)
         efforts = torques[servos].reshape(4, 4)  # the servos' torques (motor current); a view of MjData's when a slice
+        currents = None
+        if self.current_scale is not None:
+            currents = torques[servos].reshape(4, 4) * self.current_scale
+            if self._current_draws is not None:
+                currents = currents + self._current_draws.standard_normal((4, 4))
         efforts = efforts.copy() if self._effort_draws is None else efforts + self._effort_draws.standard_normal((4, 4))
         return Measurement(float(d.time), phi, psi, q[:, 0], q[:, 1], q[:, 2], x, y, theta, forces, gyro, accel,
-                           efforts=efforts)
+                           efforts=efforts, currents=currents)

@@ -74,7 +74,18 @@ METRICS: dict[str, Metric] = {
     "inclinometer_error_max_deg": Metric("deg", "largest |roll or pitch read by the inclinometer - true| at the ticks after the settle time", "lower"),
     "inclinometer_error_rms_deg": Metric("deg", "RMS of the inclinometer's roll and pitch errors at the ticks after the settle time", "lower"),
     "sim_time_s": Metric("s", "simulated time reached", "higher"),
+    # the DC motor servos (plant.servo = "dcmotor"; NaN under the other servo options): motor currents
+    # behind the gears, the winding's temperature, the amplifiers' current limit, the battery's energy
+    **{f"{g}_current_max_a": Metric("A", f"largest |motor current| of a {g} servo after the settle time (DC motor servos; NaN otherwise)", "lower")
+       for g in JOINT_GROUPS},
+    **{f"{g}_current_rms_a": Metric("A", f"RMS motor current of the {g} servos after the settle time (DC motor servos; NaN otherwise)", "lower")
+       for g in JOINT_GROUPS},
+    "winding_temp_max_c": Metric("degC", "hottest winding of the run, from the delivered currents (DC motor servos; NaN otherwise)", "lower"),
+    "current_limit_time_s": Metric("s", "time with at least one servo at its current limit, after the settle time (DC motor servos; NaN otherwise)", "lower"),
+    "electrical_energy_j": Metric("J", "electrical energy drawn by the motors, integral of sum max(V i, 0) over the run (DC motor servos; NaN otherwise)", "lower"),
 }
+DC_METRICS = tuple(n for n in METRICS if n.endswith(("_current_max_a", "_current_rms_a"))) + (
+    "winding_temp_max_c", "current_limit_time_s", "electrical_energy_j")
 METRIC_NAMES = tuple(METRICS)
 
 
@@ -290,7 +301,86 @@ def compute_series(run: "RunLog") -> tuple[dict[str, float], dict[str, Series]]:
     m["energy_per_m_jpm"] = m["energy_j"] / m["distance_m"] if m["distance_m"] > 0.01 else float("nan")
     m["inclinometer_error_max_deg"], m["inclinometer_error_rms_deg"] = inclinometer_error(run)
     m["sim_time_s"] = float(run.time)
+    m.update(dc_motor_metrics(run, after))
     return m, s
+
+
+def winding_temperature(model, current: np.ndarray, dt: float) -> np.ndarray:
+    """Winding temperatures (degC), (n, 16), of the DC motors of ``model`` driven by ``current``
+    (A at the gear output, force / K: the current the amplifier delivers), sampled every ``dt``:
+    MuJoCo's thermal model (dT/dt = (R(T) i^2 - T / R_th) / C, T above ambient, R(T) = R (1 +
+    alpha (T + T_a - T_ref))) with its figures read from the compiled model, integrated exactly over
+    each sample with the power held. MuJoCo's own state heats by the current the controller
+    commands, which exceeds the delivered one while ``forcerange`` clamps the torque
+    (docs/plant.md, "MuJoCo's DC motor, as found"); this follows the delivered one."""
+    from ..plant.model import joint_names
+
+    ids = [model.actuator(n).id for n in joint_names()]
+    dyn, gain = model.actuator_dynprm[ids], model.actuator_gainprm[ids]
+    rth, cap, ta = dyn[:, 2], dyn[:, 3], dyn[:, 4]
+    r0, alpha, tref = gain[:, 0], gain[:, 2], gain[:, 3]
+    decay = np.exp(-dt / (rth * cap))
+    out = np.empty_like(current)
+    rise = np.zeros(current.shape[1])
+    for k in range(len(current)):
+        out[k] = rise
+        power = r0 * (1.0 + alpha * (rise + ta - tref)) * current[k] ** 2
+        rise = rise * decay + power * rth * (1.0 - decay)
+    return out + ta
+
+
+def dc_motor_metrics(run: "RunLog", after: np.ndarray) -> dict[str, float]:
+    """The DC motor servos' metrics (:data:`DC_METRICS`); NaN when the servos are other ones.
+
+    Currents are the motors' (behind the gear: torque / (eta K)); the terminal voltage is the
+    copper's drop plus the back-EMF, V = i R(T) + kM omega_motor; energy drawn counts what each
+    motor takes from the supply (V i > 0), not what braking gives back."""
+    from ..plant.model import dc_servos_of, joint_names
+
+    if dc_servos_of(run.model) is None:
+        return {name: float("nan") for name in DC_METRICS}
+    log, model = run.truth, run.model
+    dt = 1.0 / run.scenario.run.sample_rate
+    ids, K, eta = _dc_constants(model)
+    force = log.act_force[: log.n]
+    speed = log.qvel[: log.n][:, log.act_dof]
+    i_out = force / K  # the current seen at the gear output: eta x the motor's
+    i_motor = i_out / eta
+    temp = winding_temperature(model, i_out, dt)
+    power = electrical_power(model, force, speed, temp)
+    m: dict[str, float] = {}
+    ia = np.abs(i_motor[after])
+    names = joint_names()
+    for group, joint in JOINT_GROUPS.items():
+        cols = [i for i, n in enumerate(names) if n.endswith("_" + joint)]
+        m[f"{group}_current_max_a"] = max_or_nan(ia[:, cols].ravel())
+        m[f"{group}_current_rms_a"] = rms_or_nan(ia[:, cols].ravel())
+    m["winding_temp_max_c"] = float(temp.max()) if len(temp) else float("nan")
+    limit = np.abs(model.actuator_forcerange[ids]).max(axis=1)
+    m["current_limit_time_s"] = float(np.sum((np.abs(force[after]) >= AT_LIMIT * limit).any(axis=1)) * dt)
+    m["electrical_energy_j"] = float(np.sum(np.maximum(power, 0.0)) * dt)
+    return m
+
+
+def _dc_constants(model) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The DC motor servos' actuator ids, output-side motor constants K and gear efficiencies, in
+    actuator order (:func:`hylos_sim.plant.model.joint_names`)."""
+    from ..plant.model import dc_servos_of, joint_names
+
+    servos = dc_servos_of(model)
+    ids = [model.actuator(n).id for n in joint_names()]
+    return ids, np.array([s.K for s in servos]), np.array([s.efficiency for s in servos])
+
+
+def electrical_power(model, force: np.ndarray, speed: np.ndarray, temp: np.ndarray) -> np.ndarray:
+    """W each DC motor takes from its supply, (n, 16): V i with the motor's current i = force /
+    (eta K) and its terminal voltage V = i R(T) + kM omega_motor, written at the gear output as
+    V = (force / K) (R / eta)(T) + K omega (:class:`hylos_sim.plant.model.DcServo`)."""
+    ids, K, eta = _dc_constants(model)
+    gain = model.actuator_gainprm[ids]
+    r_out = gain[:, 0] * (1.0 + gain[:, 2] * (temp - gain[:, 3]))  # temp in degC
+    volts = force / K * r_out + K * speed
+    return volts * force / (eta * K)
 
 
 def inclinometer_error(run: "RunLog") -> tuple[float, float]:
@@ -347,7 +437,8 @@ WHOLE_RUN = {"pitch_error_rms_deg", "roll_error_rms_deg", "pitch_error_p99_deg",
              "tracking_error_rms_m", "progress_ratio", "cross_track_rms_m", "slip_rms_mps", "tilt_ratio",
              "final_distance_m", "distance_m", "energy_j", "ground_pitch_max_deg", "ground_roll_max_deg", "sim_time_s",
              "airborne_time_s", "lift_time_s", "load_imbalance_rms", "normal_force_p5_ratio", "energy_per_m_jpm",
-             "inclinometer_error_max_deg", "inclinometer_error_rms_deg", "hip_saturation_frac", "knee_saturation_frac", "steer_saturation_frac", "wheel_saturation_frac"}
+             "inclinometer_error_max_deg", "inclinometer_error_rms_deg", "hip_saturation_frac", "knee_saturation_frac", "steer_saturation_frac", "wheel_saturation_frac",
+             *DC_METRICS}
 
 
 def check_bounds(metrics: dict[str, float], series: dict[str, Series], bmax: dict[str, float],
