@@ -84,6 +84,7 @@ METRICS: dict[str, Metric] = {
     "current_limit_time_s": Metric("s", "time with at least one servo at its current limit, after the settle time (DC motor servos; NaN otherwise)", "lower"),
     "electrical_energy_j": Metric("J", "electrical energy drawn by the motors, integral of sum max(V i, 0) over the run (DC motor servos; NaN otherwise)", "lower"),
 }
+NO_DC_MOTOR = float("nan")  # one object: two runs' metrics dicts compare equal (== takes identical NaNs as equal)
 DC_METRICS = tuple(n for n in METRICS if n.endswith(("_current_max_a", "_current_rms_a"))) + (
     "winding_temp_max_c", "current_limit_time_s", "electrical_energy_j")
 METRIC_NAMES = tuple(METRICS)
@@ -338,7 +339,7 @@ def dc_motor_metrics(run: "RunLog", after: np.ndarray) -> dict[str, float]:
     from ..plant.model import dc_servos_of, joint_names
 
     if dc_servos_of(run.model) is None:
-        return {name: float("nan") for name in DC_METRICS}
+        return {name: NO_DC_MOTOR for name in DC_METRICS}
     log, model = run.truth, run.model
     dt = 1.0 / run.scenario.run.sample_rate
     ids, K, eta = _dc_constants(model)
