@@ -18,7 +18,7 @@ import pytest
 
 from hylos_sim.config import ConfigError
 from hylos_sim.plant.config import PlantConfig
-from hylos_sim.plant.model import SERVOS_TOML, build_model, joint_names, robot_params
+from hylos_sim.plant.model import SERVOS_TOML, build_model, joint_inertia, joint_names, robot_params
 from hylos_sim.sim.metrics import electrical_power, winding_temperature
 
 with open(SERVOS_TOML, "rb") as _f:
@@ -46,14 +46,8 @@ def bench(m: mujoco.MjModel, name: str, lock: bool = False):
     and armature), with the link inertia the actuator's joint has at home; ``lock``: the hinge held
     still by an equality (a stalled motor)."""
     a = m.actuator(name)
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
-    mujoco.mj_forward(m, d)
     dof = m.joint(name).dofadr[0]
-    e, col = np.zeros(m.nv), np.zeros(m.nv)
-    e[dof] = 1.0
-    mujoco.mj_mulM(m, d, col, e)
-    link = float(col[dof] - m.dof_armature[dof] - m.actuator_armature[a.id])  # the mass matrix counts both
+    link = joint_inertia(m, name) - float(m.dof_armature[dof] + m.actuator_armature[a.id])  # without the rotor
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.001
     spec.option.gravity = [0, 0, 0]

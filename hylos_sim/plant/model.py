@@ -189,10 +189,9 @@ def dc_figures(path: str = str(SERVOS_TOML)) -> DcFigures:
                      phase_margin_deg=float(loop["phase_margin_deg"]), servos=servos)
 
 
-def _load_inertia(spec: mujoco.MjSpec, joint: str) -> float:
-    """kg m^2 about ``joint`` of the links it moves (at the home posture), without the rotor's
-    armature: the rest of the inertia the velocity loop drives (docs/plant.md)."""
-    m = spec.compile()
+def joint_inertia(m: mujoco.MjModel, joint: str) -> float:
+    """kg m^2 about ``joint`` at the home posture, the other joints held: the mass matrix's
+    diagonal entry, armatures (the joint's and its actuator's) included."""
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
     mujoco.mj_forward(m, d)
@@ -200,7 +199,14 @@ def _load_inertia(spec: mujoco.MjSpec, joint: str) -> float:
     e, col = np.zeros(m.nv), np.zeros(m.nv)
     e[dof] = 1.0
     mujoco.mj_mulM(m, d, col, e)  # the mass matrix's column of this joint
-    return float(col[dof] - m.dof_armature[dof])
+    return float(col[dof])
+
+
+def _load_inertia(spec: mujoco.MjSpec, joint: str) -> float:
+    """kg m^2 about ``joint`` of the links it moves (at the home posture), without the rotor's
+    armature: the rest of the inertia the velocity loop drives (docs/plant.md)."""
+    m = spec.compile()
+    return joint_inertia(m, joint) - float(m.dof_armature[m.joint(joint).dofadr[0]])
 
 
 def dcmotor_servos(spec: mujoco.MjSpec, voltage: float | None = None, ambient: float | None = None,
