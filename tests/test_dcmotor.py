@@ -281,6 +281,14 @@ def test_dc_motor_keys_under_other_servos_are_one_line_errors(key):
         PlantConfig(servo="first_order", **{key: 20.0})
 
 
+def test_a_supply_too_weak_to_hold_the_current_limit_is_a_one_line_error():
+    ds = datasheet("steer")  # the highest copper drop at its limit: R_motor I_max
+    need = ds["r"] * ds["i_max"]
+    with pytest.raises(ConfigError, match="supply_voltage: .* cannot hold a steer servo"):
+        PlantConfig(servo="dcmotor", supply_voltage=0.9 * need)
+    PlantConfig(servo="dcmotor", supply_voltage=1.1 * need)
+
+
 def test_the_run_gives_currents_and_dc_metrics_under_dcmotor_and_nan_otherwise():
     from hylos_sim import Simulation, load_scenario
     from hylos_sim.data import SCENARIO_DIR

@@ -108,3 +108,12 @@ class PlantConfig(Config):
             if getattr(self, key) is not None and self.servo != "dcmotor":
                 where = f"{prefix}.{key}" if prefix else key
                 raise ConfigError(source, where, f"applies to servo = 'dcmotor' only (servo is {self.servo!r})")
+        if self.servo == "dcmotor" and self.supply_voltage is not None:
+            from .model import dc_figures  # the figures of models/servos.toml
+
+            for sv in dc_figures().servos.values():
+                need = sv.R * sv.torque_limit / sv.K  # the copper's drop at the current limit, at stall
+                if self.supply_voltage <= need:
+                    where = f"{prefix}.supply_voltage" if prefix else "supply_voltage"
+                    raise ConfigError(source, where, f"{self.supply_voltage:g} V cannot hold a {sv.joint_class} servo at its "
+                                      f"current limit (needs more than {need:.3g} V)")
