@@ -380,8 +380,10 @@ def cmd_list(args) -> int:
     from .sim.metrics import METRICS
 
     if args.metrics:
-        for name, (unit, doc, _) in METRICS.items():
-            print(f"  {name:<24} {unit:<5} {doc}")
+        width, uw = max(map(len, METRICS)), max(len(m.unit) for m in METRICS.values())
+        print(f"  {'metric':<{width}}  {'unit':<{uw}}  better  what it is")
+        for name, (unit, doc, better) in METRICS.items():
+            print(f"  {name:<{width}}  {unit:<{uw}}  {better or '-':<6}  {doc}")
         return 0
     for title, folder in (("scenarios", SCENARIO_DIR), ("terrains", TERRAIN_DIR), ("sweeps", SWEEP_DIR)):
         print(f"{title} ({folder}):")

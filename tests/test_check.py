@@ -103,3 +103,15 @@ def test_exit_codes_bad_input_and_a_stopped_run(cli, tmp_path):
 def test_conflicting_options_are_one_line(cli, tmp_path, args, why):
     code, _, err = cli("check", "flat_line", *args)
     assert code == 2 and why in err and len(err.strip().splitlines()) == 1
+
+
+def test_list_metrics_aligns_its_columns_and_names_each_direction(cli):
+    from hylos_sim.sim.metrics import METRICS
+
+    code, out, _ = cli("list", "--metrics")
+    lines = out.splitlines()
+    assert code == 0 and len(lines) == len(METRICS) + 1
+    col = lines[0].index("unit")
+    for line, (name, m) in zip(lines[1:], METRICS.items()):
+        assert line.split()[0] == name and line[col:].startswith(m.unit or " ")
+        assert line[lines[0].index("better"):].split()[0] == (m.better or "-")

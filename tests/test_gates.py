@@ -179,3 +179,12 @@ def test_a_malformed_baseline_is_one_line(data, why):
 
     with pytest.raises(HylosError, match=why):
         bl.load_baseline(data, "b.json")
+
+
+def test_a_metric_without_values_is_not_a_comparison():
+    cur = _entry("s", np.ones(20))
+    for m in cur["metrics"]:
+        m["winding_temp_max_c"] = None  # a metric of another plant: no value under this one
+    base = bl.load_baseline(bl.baseline_data([cur], {}), "b.json")
+    out = bl.compare([cur], base)["s"]["metrics"]
+    assert "roll_error_max_deg" in out and "winding_temp_max_c" not in out

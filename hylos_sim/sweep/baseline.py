@@ -94,6 +94,7 @@ def paired(current: dict, base: dict, metric: str) -> dict:
     sign = -1.0 if METRICS[metric].better == "higher" else 1.0
     worse = sign * d  # positive: worse
     out = {"n": int(both.sum()), "seeds_missing": int(len(seeds) - both.sum()),
+           "has_values": bool(np.isfinite(cur).any() or np.isfinite(old).any()),
            "median_difference": float(np.median(d)) if d.size else math.nan,
            "min_effect": min_effect(metric, old), "p_value": 1.0, "direction": 0}
     if d.size and np.any(worse != 0.0):
@@ -142,7 +143,10 @@ def compare(current: list[dict], baseline: dict) -> dict[str, dict]:
         for metric, info in METRICS.items():
             if info.better is None:
                 continue
-            entry["metrics"][metric] = paired(cur, base, metric)
+            r = paired(cur, base, metric)
+            if not r["has_values"]:  # no value on either side (a metric of another plant): nothing to compare
+                continue
+            entry["metrics"][metric] = r
             tests.append((name, metric))
         out[name] = entry
     adjusted = holm([out[s]["metrics"][m]["p_value"] for s, m in tests])
