@@ -41,6 +41,7 @@ class ScenarioCheck:
     gates: list[GateResult] = field(default_factory=list)
     baseline: dict | None = None  # compare()'s entry for this scenario
     recordings: dict[int, str] = field(default_factory=dict)  # seed -> .rrd
+    record_errors: dict[int, str] = field(default_factory=dict)  # seed -> why its recording was not made
 
     @property
     def name(self) -> str:
@@ -195,21 +196,30 @@ def record_again(runs: list[tuple[ScenarioCheck, int]], out_dir: Path, workers: 
     try:
         futures = [(c, k, path, pool.submit(_record_one, str(c.path), c.point(k), str(path))) for c, k, path in targets]
         for c, k, path, fut in futures:
-            written = fut.result()
+            try:
+                written, why = fut.result()
+            except Exception as exc:  # a worker that died: the check's results stand, this recording does not
+                written, why = None, f"{type(exc).__name__}: {exc}"
             if written:
                 c.recordings[k] = written
+            else:
+                c.record_errors[k] = why or "not written"
         aborted = False
     finally:
         close(abort=aborted)
 
 
-def _record_one(scenario: str, overrides: dict, rrd: str) -> str | None:
-    """One run with its recording, in a worker; the recording's path, or None when it could not be written."""
+def _record_one(scenario: str, overrides: dict, rrd: str) -> tuple[str | None, str | None]:
+    """One run with its recording, in a worker: (the recording's path, None), or (None, why not).
+    Never raises: a recording is a courtesy, the check's results do not depend on it."""
     from .scenario import load_scenario
     from .sim.run import run_scenario
 
-    out = run_scenario(load_scenario(scenario, overrides), rrd=rrd)
-    return str(out.recording) if out.recording else None
+    try:
+        out = run_scenario(load_scenario(scenario, overrides), rrd=rrd)
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    return (str(out.recording), None) if out.recording else (None, out.output_error or "not written")
 
 
 # --- reports ---------------------------------------------------------------------------------
@@ -317,7 +327,8 @@ def json_report(checks: list[ScenarioCheck], status: str, code: int, seconds: fl
                  "gates": [{"metric": g.metric, "statistic": g.statistic, "kind": g.kind, "limit": g.limit,
                             "value": g.value, "passed": g.passed, "worst_seed": g.worst_seed, "worst_value": g.worst_value,
                             "detail": g.detail, "reproduce": c.reproduce(g.worst_seed)} for g in c.gates],
-                 "recordings": {str(k): v for k, v in c.recordings.items()}}
+                 "recordings": {str(k): v for k, v in c.recordings.items()},
+                 "recording_errors": {str(k): v for k, v in c.record_errors.items()}}
         if c.baseline is not None:
             entry["baseline"] = c.baseline
         scen[c.name] = entry
@@ -381,6 +392,7 @@ def command(args) -> int:
     status = {0: "passed", 1: "failed", 3: "a run stopped"}[code]
     print(format_table(table_rows(checks)), file=report)
     notes = _baseline_notes(checks, base, versions()) if base is not None else []
+    notes += [f"{c.name}: seed {k}'s recording was not made ({why})" for c in checks for k, why in c.record_errors.items()]
     for line in notes:
         print(f"note: {line}", file=report)
     fails = [(c, g) for c in checks for g in c.gates if not g.passed]
