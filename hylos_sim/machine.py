@@ -1,8 +1,10 @@
-"""What this machine has for runs: its cores and its free memory. No dependencies."""
+"""What this machine has for runs: its cores and its free memory (psutil)."""
 
 from __future__ import annotations
 
 import os
+
+import psutil
 
 
 def cores() -> int:
@@ -14,12 +16,8 @@ def cores() -> int:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory free for a run now (Linux: MemAvailable), None where unknown."""
+    """Bytes of memory free for a run now (psutil's ``available``), None where unknown."""
     try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
+        return int(psutil.virtual_memory().available)
+    except (OSError, RuntimeError, AttributeError):
+        return None
