@@ -85,6 +85,10 @@ def _progress(sim, state: dict) -> None:
 
 
 def cmd_run(args) -> int:
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_run)
     from .sim.run import run_scenario
     from .sim.simulation import Simulation
 
@@ -167,6 +171,10 @@ def _print_summary(info: dict) -> None:
 
 
 def cmd_inspect(args) -> int:
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_inspect, recording_of=lambda a: a.recording)
     from .files import check_output
     from .record.readback import RecordingReader, plot, summary
 
@@ -374,6 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--no-rrd", action="store_true", help="write no recording")
     run.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
     run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    run.add_argument("--serve", action="store_true", help="stream to Rerun's web viewer served here (loopback), until Ctrl-C")
     run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa)")
     run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON (docs/json.md)")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
@@ -384,6 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--compare", metavar="OTHER.rrd", help="put a second run beside it, with the differences")
     ins.add_argument("--json", metavar="PATH", help="write the summary as JSON, in the shape of `run --json` (docs/json.md)")
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
+    ins.add_argument("--serve", action="store_true", help="show the recording in Rerun's web viewer served here (loopback), until Ctrl-C")
     ins.add_argument("--video", metavar="OUT.mp4", help="film the recorded run (its scenario is run again, the same run bit for bit)")
     ins.set_defaults(func=cmd_inspect)
     sw = sub.add_parser("sweep", help="run a parameter sweep in lock-step batches (local processes, or Dask with --address); one results table")

@@ -1,35 +1,110 @@
-"""The default Rerun blueprint saved with every recording."""
+"""The default Rerun blueprint saved with every recording: a layout readable at once.
+
+Three columns. Left: pitch, roll and cross-track error with the scenario's bounds drawn (red).
+Middle: the 3D view, following the robot from behind and above at a distance that shows the legs
+and the ground around them, and the top view of the whole path, to scale, over the shaded terrain.
+Right: three tab groups, the joints (hip and knee angles, steering, wheel speed, joint speeds), the
+servos' torques against their limits (red), and the contacts (normal force, slip), the force-angle
+margin and the heading error.
+
+Every time-series view shows the whole run, 0 to ``run.duration``, on the ``sim_time`` timeline.
+The views' time axes are not linked: in Rerun 0.41 a linked axis (``TimeAxis(link="LinkToGlobal")``)
+takes the viewer's shared range, a window around the time cursor that no blueprint field sets (the
+view's ``view_range`` and the time panel's selection are ignored, tried: a 76 s run showed
+43-105 s), so each view is ``Independent`` with the same whole-run range. The views name their series and colours in
+their titles (legs: fl orange, fr blue, rl yellow, rr green), so the legends, which would cover
+the traces in panels this small, are hidden; hovering a trace names it.
+"""
 
 from __future__ import annotations
 
+import numpy as np
+import rerun as rr
 import rerun.blueprint as rrb
 
+TIMELINE = "sim_time"
+EYE_OFFSET = (-1.6, -1.9, 1.3)  # m, from the robot: behind, to the right, above (the robot is ~0.7 m long)
+EYE_TARGET_HEIGHT = 0.15  # m above the start point the 3D view first looks at
+TOP_MARGIN = 0.6  # m around the path in the top view (the robot's half length and some)
+LEGS_KEY = "fl orange, fr blue, rl yellow, rr green"
+BOUNDS_KEY = "bounds red"
 
-def default_blueprint(scene: bool = True) -> rrb.Blueprint:
-    """Pitch and roll against the ground slope with the bounds, the top view, the 3D view, the legs.
 
-    The legs' tabs keep each quantity on a readable scale: hip and knee angles (deg), steering
+def _series(origin: str, name: str, duration: float | None, contents=None) -> rrb.TimeSeriesView:
+    """A time-series view of the whole run (linked time axis), its legend hidden (the title names the series)."""
+    kw = {} if contents is None else {"contents": contents}
+    axis = rrb.TimeAxis(link="Independent", view_range=_whole_run(duration)) if duration else None
+    return rrb.TimeSeriesView(origin=origin, name=name, axis_x=axis, plot_legend=rrb.PlotLegend(visible=False), **kw)
+
+
+def _whole_run(duration: float) -> rr.TimeRange:
+    return rr.TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                        end=rrb.TimeRangeBoundary.absolute(seconds=float(duration)))
+
+
+def _tabs(*views, tab: int) -> rrb.Tabs:
+    return rrb.Tabs(*views, active_tab=min(tab, len(views) - 1))
+
+
+def default_blueprint(scene: bool = True, log=None, tab: int = 0) -> rrb.Blueprint:
+    """The layout; ``log`` (the run's :class:`hylos_sim.sim.runlog.RunLog`) gives the run's duration,
+    its start and path (the views' ranges and the camera); ``tab``: the tab shown in each tab group.
+
+    The legs' panels keep each quantity on a readable scale: hip and knee angles (deg), steering
     (deg), wheel speed (rad/s). The 16 raw joint angles (``/joints/angle``, with the unwrapped
     wheel angles in the thousands of degrees) stay in the recording, out of the default views.
     """
+    duration = log.scenario.run.duration if log is not None else None
     posture = rrb.Vertical(
-        rrb.TimeSeriesView(origin="/posture/pitch", name="pitch (deg): true, measured, desired, ground, bounds"),
-        rrb.TimeSeriesView(origin="/posture/roll", name="roll (deg): true, measured, desired, ground, bounds"),
-        rrb.TimeSeriesView(origin="/tracking", contents=["/tracking/cross_track", "/tracking/heading_error"],
-                           name="tracking: cross-track (m), heading (deg)"),
+        _series("/posture/pitch", f"pitch (deg): true blue, measured grey, desired green, ground black, {BOUNDS_KEY}", duration),
+        _series("/posture/roll", f"roll (deg): true blue, measured grey, desired green, ground black, {BOUNDS_KEY}", duration),
+        _series("/tracking/cross_track", f"cross-track error (m), {BOUNDS_KEY}", duration),
     )
-    legs = rrb.Tabs(
-        rrb.TimeSeriesView(origin="/joints", contents=["/joints/hip", "/joints/knee"], name="hip and knee angles (deg)"),
-        rrb.TimeSeriesView(origin="/steering", name="steering: actual and target (deg)"),
-        rrb.TimeSeriesView(origin="/joints/wheel_speed", name="wheel speed (rad/s)"),
-        rrb.TimeSeriesView(origin="/joints", contents=["/joints/velocity", "/joints/command"], name="joint speed: actual and commanded (rad/s)"),
-        rrb.TimeSeriesView(origin="/contacts", name="contacts: normal force (N), slip (m/s)"),
-        rrb.TimeSeriesView(origin="/stability", name="force-angle margin (N m)"),
+    joints = _tabs(
+        _series("/joints", f"hip and knee angles (deg): {LEGS_KEY}", duration, contents=["/joints/hip", "/joints/knee"]),
+        _series("/steering", f"steering (deg): actual and target, {LEGS_KEY}", duration),
+        _series("/joints/wheel_speed", f"wheel speed (rad/s): {LEGS_KEY}", duration),
+        _series("/joints", "joint speed: actual and commanded (rad/s)", duration, contents=["/joints/velocity", "/joints/command"]),
+        tab=tab,
     )
-    right = [rrb.Spatial2DView(origin="/top", name="top view")]
+    servos = _tabs(*(_series(f"/servos/{g}", f"{g} torque (N m): {LEGS_KEY}; limits red", duration)
+                     for g in ("hip", "knee", "steer", "wheel")), tab=tab)
+    contacts = _tabs(
+        _series("/contacts/normal_force", f"wheel normal force (N): {LEGS_KEY}", duration),
+        _series("/contacts/slip", f"contact slip (m/s): {LEGS_KEY}", duration),
+        _series("/stability", "force-angle stability margin (N m)", duration),
+        _series("/tracking/heading_error", f"heading error (deg), {BOUNDS_KEY}", duration),
+        tab=tab,
+    )
+    middle = [_top_view(log)]
     if scene:
-        right.insert(0, rrb.Spatial3DView(origin="/world", name="3D"))
+        middle.insert(0, _scene_view(log))
     return rrb.Blueprint(
-        rrb.Horizontal(posture, rrb.Vertical(*right, legs), column_shares=[1, 1]),
-        collapse_panels=True,
+        rrb.Horizontal(posture, rrb.Vertical(*middle, row_shares=[3, 2] if scene else None),
+                       rrb.Vertical(joints, servos, contacts), column_shares=[5, 4, 5]),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
+
+
+def _scene_view(log) -> rrb.Spatial3DView:
+    """The 3D view following the robot (its boxes: the platform and the legs) from behind and above."""
+    eye = None
+    if log is not None:
+        start = np.array([log.path.x[0], log.path.y[0], float(log.terrain.height(log.path.x[0], log.path.y[0])) + EYE_TARGET_HEIGHT])
+        eye = rrb.EyeControls3D(kind="Orbital", position=start + EYE_OFFSET, look_target=start, eye_up=[0, 0, 1],
+                                tracking_entity="/world/robot/boxes")
+    return rrb.Spatial3DView(origin="/world", name="3D: the robot followed; contact forces red, normals green (true), yellow (estimated)",
+                             eye_controls=eye, line_grid=rrb.LineGrid3D(visible=False))
+
+
+def _top_view(log) -> rrb.Spatial2DView:
+    """The whole path seen from above, to scale, over the shaded terrain (x right, y up)."""
+    bounds = None
+    if log is not None:
+        x, y = np.asarray(log.path.x), -np.asarray(log.path.y)
+        bounds = rrb.VisualBounds2D(x_range=[x.min() - TOP_MARGIN, x.max() + TOP_MARGIN],
+                                    y_range=[y.min() - TOP_MARGIN, y.max() + TOP_MARGIN])
+    return rrb.Spatial2DView(origin="/top", name="top view (to scale): reference green, driven blue, wheels' footprint",
+                             visual_bounds=bounds)

@@ -74,7 +74,7 @@ class Recorder:
         if connect:
             sinks.append(rr.GrpcSink(connect))
         try:
-            self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene))
+            self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene, log))
         except RuntimeError as exc:  # the file sink writes its header at once: a full disk, a device that refuses it
             if self.tmp is None:
                 raise

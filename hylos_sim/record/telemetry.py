@@ -4,7 +4,10 @@ Entity paths (the public ones are listed in the README), on the ``sim_time`` tim
 ``tick`` sequence for control ticks:
 
 * ``/posture/{pitch,roll}/{true,measured,desired,ground}`` (deg), ``/posture/height`` (m, true zg)
-* ``/posture/{pitch,roll}/bound_{max,min}``: the scenario's bounds, from the settle time on
+* ``<series>/bound_{max,min}``: the scenario's ``[bounds.max]``/``[bounds.min]`` drawn as constant lines
+  from the settle time to the run's end, beside the series they bound (:data:`BOUND_LINES`):
+  ``/posture/{pitch,roll}``, ``/tracking/{cross_track,heading_error}``, ``/contacts/{normal_force,slip}``,
+  ``/stability/margin``
 * ``/tracking/cross_track`` (m), ``/tracking/heading_error`` (deg)
 * ``/joints/{angle,velocity,command}``: 16 series ``<leg>_<joint>`` (deg, rad/s, rad/s)
 * ``/joints/{hip,knee}`` (deg) and ``/joints/wheel_speed`` (rad/s): 4 series ``<leg> <joint>`` each,
@@ -16,9 +19,13 @@ Entity paths (the public ones are listed in the README), on the ``sim_time`` tim
   eq. 22, ``reference`` = u_d, ``scale`` = the saturation scale)
 * ``/contacts/normal_force`` (N) and ``/contacts/slip`` (m/s), one series per leg
 * ``/stability/margin`` (N m, force-angle, at the control rate)
+* ``/servos/{hip,knee,steer,wheel}/torque`` (N m, the actuator's force, one series per leg) and
+  ``/servos/<group>/limit_{max,min}``: its torque limit (the actuator's forcerange), constant lines
 * 3D (``/world``): ``terrain`` mesh, ``path/{reference,actual}``, ``robot/{boxes,capsules,cylinders}``
   (the model's visual geoms, posed in the world), ``contacts/{points,force,normal_true,normal_estimated}``
-* top view (``/top``): ``path/{reference,actual}``, ``robot``
+* top view (``/top``, seen from above: x right, y up, so the view's (x, -y)): ``terrain`` (the
+  heights as a shaded image, to scale), ``path/{reference,actual}``, ``robot`` (the platform's
+  centre) and ``robot/footprint`` (the quadrilateral through the four wheel centres)
 """
 
 from __future__ import annotations
@@ -36,6 +43,22 @@ MESH_MAX_VERTICES = 160  # per side: the terrain mesh is decimated to at most th
 FORCE_SCALE = 0.004  # m per N for contact force arrows
 NORMAL_LENGTH = 0.12  # m
 PATH_DECIMATE = 10  # samples between points of the actual path strip
+TOP_MAX_PIXELS = 400  # per side: the top view's terrain image is decimated to at most this many pixels
+BOUND_COLOR = [220, 60, 60]
+# bound key -> (the entity it bounds, the unit conversion of the key's value, both signs drawn):
+# an error bound (|x| <= v) is drawn at +v and -v, a one-sided bound at v only
+BOUND_LINES = {
+    "pitch_error_max_deg": ("/posture/pitch", True),
+    "roll_error_max_deg": ("/posture/roll", True),
+    "cross_track_max_m": ("/tracking/cross_track", True),
+    "heading_error_max_deg": ("/tracking/heading_error", True),
+    "slip_max_mps": ("/contacts/slip", False),
+    "normal_force_min_n": ("/contacts/normal_force", False),
+    "stability_margin_min": ("/stability/margin", False),
+}
+TOP = np.array([1.0, -1.0])  # world (x, y) -> the top view's (x, -y): a 2D view's y axis points down
+FOOTPRINT = [LEGS.index(leg) for leg in ("fl", "fr", "rr", "rl", "fl")]
+SERVO_GROUPS = {"hip": 0, "knee": 1, "steer": 2, "wheel": 3}  # group -> joint index in JOINTS
 
 
 def _time(t) -> rr.TimeColumn:
@@ -77,13 +100,15 @@ class Telemetry:
             rec.log(path, rr.SeriesLines(names=[f"{leg} {j}" for leg in LEGS], colors=LEG_COLORS), static=True)
         rec.log("/tracking/delta_zeta", rr.SeriesLines(names=["x", "y", "theta"]), static=True)
         styles = {"true": ([40, 110, 220], 2.0), "measured": ([150, 150, 150], 1.0), "desired": ([60, 170, 60], 1.0),
-                  "ground": ([20, 20, 20], 2.0), "bound_max": ([220, 60, 60], 1.0), "bound_min": ([220, 60, 60], 1.0)}
+                  "ground": ([20, 20, 20], 2.0)}
         for angle in ("pitch", "roll"):
             for name, (color, width) in styles.items():
                 rec.log(f"/posture/{angle}/{name}", rr.SeriesLines(names=[f"{angle} {name}"], colors=[color], widths=[width]), static=True)
         self._log_bounds()
+        self._log_servo_limits()
         ref = np.stack([rlog.path.x, rlog.path.y], axis=1)
-        rec.log("/top/path/reference", rr.LineStrips2D([ref], colors=[[60, 170, 60]], radii=[0.01]), static=True)
+        rec.log("/top/path/reference", rr.LineStrips2D([ref * TOP], colors=[[60, 170, 60]], radii=[0.02]), static=True)
+        self._log_top_terrain()
         if self.scene:
             z = rlog.terrain.height(ref[:, 0], ref[:, 1]) + 0.01
             rec.log("/world/path/reference", rr.LineStrips3D([np.c_[ref, z]], colors=[[60, 170, 60]], radii=[0.008]), static=True)
@@ -91,14 +116,50 @@ class Telemetry:
             self._log_robot_geometry()
 
     def _log_bounds(self) -> None:
+        """The scenario's bounds as constant lines from the settle time to the end (:data:`BOUND_LINES`)."""
         b, run = self.log.scenario.bounds, self.log.scenario.run
-        t = np.array([b.settle_time, run.duration])
-        for angle in ("pitch", "roll"):
-            v = b.max.get(f"{angle}_error_max_deg")
-            if v is None:
-                continue
-            self.rec.send_columns(f"/posture/{angle}/bound_max", [_time(t)], rr.Scalars.columns(scalars=[v, v]))
-            self.rec.send_columns(f"/posture/{angle}/bound_min", [_time(t)], rr.Scalars.columns(scalars=[-v, -v]))
+        for side, bounds in (("max", b.max), ("min", b.min)):
+            for key, v in bounds.items():
+                if key not in BOUND_LINES:
+                    continue
+                entity, both = BOUND_LINES[key]
+                lines = {f"bound_{side}": v}
+                if both:
+                    lines["bound_min" if side == "max" else "bound_max"] = -v
+                for name, value in lines.items():
+                    self._constant(f"{entity}/{name}", f"{name.replace('_', ' ')} ({key})", value, b.settle_time, run.duration)
+
+    def _constant(self, path: str, name: str, value: float, start: float, end: float, color=BOUND_COLOR) -> None:
+        """A constant line ``value`` (red unless ``color``) from ``start`` to ``end`` (s)."""
+        self.rec.log(path, rr.SeriesLines(names=[name], colors=[color], widths=[1.0]), static=True)
+        self.rec.send_columns(path, [_time(np.array([start, end]))], rr.Scalars.columns(scalars=[value, value]))
+
+    def _log_servo_limits(self) -> None:
+        """Each servo group's torque series (one per leg) and its torque limit, both signs."""
+        m, run = self.log.model, self.log.scenario.run
+        for group, j in SERVO_GROUPS.items():
+            self.rec.log(f"/servos/{group}/torque", rr.SeriesLines(names=[f"{leg} {group}" for leg in LEGS], colors=LEG_COLORS),
+                         static=True)
+            limit = float(np.abs(m.actuator_forcerange[[m.actuator(f"{leg}_{JOINTS[j]}").id for leg in LEGS]]).max())
+            for side, sign in (("max", 1.0), ("min", -1.0)):
+                self._constant(f"/servos/{group}/limit_{side}", f"torque limit {side}", sign * limit, 0.0, run.duration)
+
+    def _log_top_terrain(self) -> None:
+        """The heights as a shaded image under the top view's paths, pixel (c, r) at the world's (x, -y)."""
+        terrain = self.log.terrain
+        nrow, ncol = terrain.shape
+        step = max(1, int(np.ceil(max(nrow, ncol) / TOP_MAX_PIXELS)))
+        h = terrain.heights[::step, ::step][::-1]  # row 0 at the top: the largest y
+        dx, dy = terrain.size[0] / (ncol - 1) * step, terrain.size[1] / (nrow - 1) * step
+        gy, gx = np.gradient(h, dy, dx)
+        shade = np.clip(0.75 + 0.25 * (gx - gy) / np.hypot(1.0, np.hypot(gx, gy)) * 4, 0, 1)  # light from the top left
+        span = max(float(np.ptp(h)), 1e-6)
+        level = (h - h.min()) / span
+        rgb = np.stack([150 + 60 * level, 140 + 50 * level, 110 + 30 * level], -1) * shade[..., None]
+        self.rec.log("/top/terrain", rr.Transform3D(translation=[-terrain.size[0] / 2 - dx / 2, -terrain.size[1] / 2 - dy / 2, 0],
+                                                    scale=[dx, dy, 1]), static=True)
+        self.rec.log("/top/terrain", rr.Image(np.clip(rgb, 0, 255).astype(np.uint8), color_model="RGB", draw_order=-10.0),
+                     static=True)
 
     def _log_terrain(self) -> None:
         terrain = self.log.terrain
@@ -194,6 +255,9 @@ class Telemetry:
         self._scalars("/steering/actual", tc, np.degrees(q[:, self.qadr[:, 2]]))
         self._scalars("/contacts/normal_force", tc, log.normal_force(rows))
         self._scalars("/contacts/slip", tc, log.slip(rows))
+        force = log.act_force[rows]
+        for group, j in SERVO_GROUPS.items():
+            self._scalars(f"/servos/{group}/torque", tc, force[:, j::4])
 
     def _ticks(self, a: int, b: int) -> None:
         run, ticks = self.log, self.log.ticks
@@ -273,11 +337,13 @@ class Telemetry:
         n_true = rlog.terrain.normal(cpos[..., 0], cpos[..., 1])
         self._arrows("/world/contacts/normal_true", tc, cpos, n_true * NORMAL_LENGTH, ok, [60, 200, 90])
         base = log.qpos[rows, rlog.idx.root_qpos: rlog.idx.root_qpos + 2]
-        self.rec.send_columns("/top/robot", [tc], rr.Points2D.columns(positions=base, radii=np.full(len(t), 0.05)))
+        self.rec.send_columns("/top/robot", [tc], rr.Points2D.columns(positions=base * TOP, radii=np.full(len(t), 0.03)))
+        wheels = log.wheel_pos[rows][:, FOOTPRINT, :2] * TOP  # (n, 5, 2): fl, fr, rr, rl, fl
+        self.rec.send_columns("/top/robot/footprint", [tc], rr.LineStrips2D.columns(strips=list(wheels)))
         # the path so far, decimated; one strip, re-sent each batch
         self.rec.set_time("sim_time", duration=np.timedelta64(int(time_ns(t[-1])), "ns"))
         xy = log.qpos[: b: PATH_DECIMATE, rlog.idx.root_qpos: rlog.idx.root_qpos + 2]
-        self.rec.log("/top/path/actual", rr.LineStrips2D([xy], colors=[[40, 110, 220]], radii=[0.01]))
+        self.rec.log("/top/path/actual", rr.LineStrips2D([xy * TOP], colors=[[40, 110, 220]], radii=[0.015]))
         z = log.qpos[: b: PATH_DECIMATE, rlog.idx.root_qpos + 2]
         self.rec.log("/world/path/actual", rr.LineStrips3D([np.c_[xy, z]], colors=[[40, 110, 220]], radii=[0.006]))
 

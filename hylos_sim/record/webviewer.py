@@ -1,0 +1,136 @@
+"""Rerun's web viewer served from this machine: ``hylos-sim run --serve`` and ``inspect --serve``.
+
+As ``rerun [RUN.rrd] --web-viewer`` does: a child ``rerun`` process hosts a gRPC server (the run
+streams into it, or it serves the recording's file) and the web viewer over HTTP, on loopback
+only, and opens the browser where there is one. The web viewer's port is :data:`WEB_PORT`, or a
+free one when that is taken; the gRPC port is a free one. The server keeps what it was sent, so a
+browser opened late still gets the whole run. Ctrl-C (or SIGTERM) stops it.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from urllib.parse import quote
+
+from ..errors import HylosError
+from .readback import _rerun_cli as rerun_cli  # the `rerun` installed with rerun-sdk
+
+WEB_PORT = 9090  # Rerun's own default
+BIND = "127.0.0.1"
+START_TIMEOUT = 60.0  # s: the longest the viewer is given to answer on its ports
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind((BIND, port))
+        except OSError:
+            return False
+    return True
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind((BIND, 0))
+        return s.getsockname()[1]
+
+
+def _answers(port: int) -> bool:
+    try:
+        with socket.create_connection((BIND, port), timeout=1.0):
+            return True
+    except OSError:
+        return False
+
+
+class WebViewer:
+    """A running web viewer; :meth:`stop` ends it. ``recording``: a file to serve (else it waits for a run)."""
+
+    def __init__(self, recording: Path | None = None, web_port: int = WEB_PORT, open_browser: bool = True):
+        cli = rerun_cli()
+        if cli is None:
+            raise HylosError("--serve: no `rerun` executable (it is installed with rerun-sdk)")
+        self.web_port = web_port if _port_free(web_port) else _free_port()
+        self.grpc_port = _free_port()
+        cmd = [cli, *([str(recording)] if recording is not None else []), "--web-viewer", "--bind", BIND,
+               "--port", str(self.grpc_port), "--web-viewer-port", str(self.web_port)]
+        env = dict(os.environ)
+        if not open_browser:
+            env["BROWSER"] = "true"  # the browser it would open: `true URL`, which does nothing
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                     text=True, errors="replace", env=env)
+        self._last = []  # the child's last log lines, for an error message
+        threading.Thread(target=self._drain, daemon=True).start()
+        try:
+            self._wait_ready()
+        except BaseException:
+            self.stop()
+            raise
+
+    def _drain(self) -> None:
+        for line in self.proc.stderr:
+            self._last = (self._last + [line.strip()])[-5:]
+
+    def _wait_ready(self) -> None:
+        end = time.monotonic() + START_TIMEOUT
+        while not (_answers(self.web_port) and _answers(self.grpc_port)):
+            if self.proc.poll() is not None:
+                why = next((ln for ln in reversed(self._last) if "ERROR" in ln or "rror" in ln), self._last[-1] if self._last else "")
+                raise HylosError(f"--serve: the web viewer stopped at start (exit {self.proc.returncode}): {why}".rstrip(": "))
+            if time.monotonic() > end:
+                raise HylosError(f"--serve: the web viewer did not answer on ports {self.web_port} and {self.grpc_port} "
+                                 f"within {START_TIMEOUT:g} s")
+            time.sleep(0.05)
+
+    @property
+    def grpc_url(self) -> str:
+        """Where a run streams to (``--connect``)."""
+        return f"rerun+http://{BIND}:{self.grpc_port}/proxy"
+
+    @property
+    def url(self) -> str:
+        """The page to open in a browser."""
+        return f"http://{BIND}:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
+
+    def wait(self) -> None:
+        """Serve until Ctrl-C or SIGTERM (or the viewer ending by itself)."""
+        try:
+            self.proc.wait()
+        except KeyboardInterrupt:
+            pass
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def serve(args, command, recording_of=None) -> int:
+    """Run ``command(args)`` with the web viewer: before it, streaming the run into it (``run``), or
+    after it, serving the file ``recording_of(args)`` names (``inspect``); then serve until Ctrl-C."""
+    args.serve = False
+    viewer = None
+    try:
+        if recording_of is None:
+            viewer = WebViewer()
+            args.connect = viewer.grpc_url
+            print(f"hylos-sim: web viewer: {viewer.url}", file=sys.stderr, flush=True)
+        code = command(args)
+        if recording_of is not None:
+            viewer = WebViewer(Path(recording_of(args)))
+        print(f"hylos-sim: serving the web viewer at {viewer.url} until Ctrl-C", file=sys.stderr, flush=True)
+        viewer.wait()
+        return code
+    finally:
+        if viewer is not None:
+            viewer.stop()
