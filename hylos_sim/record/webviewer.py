@@ -10,6 +10,7 @@ browser opened late still gets the whole run. Ctrl-C (or SIGTERM) stops it.
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -19,7 +20,21 @@ from pathlib import Path
 from urllib.parse import quote
 
 from ..errors import HylosError
-from .readback import _rerun_cli as rerun_cli  # the `rerun` installed with rerun-sdk
+from .readback import _rerun_cli
+
+
+def rerun_cli() -> str | None:
+    """The ``rerun`` binary of rerun-sdk itself where it is found (``bin/rerun`` is a Python wrapper
+    that runs it as a child: stopping the wrapper would leave the server running), else that wrapper."""
+    try:
+        import rerun_cli as package
+
+        exe = Path(package.__file__).with_name("rerun.exe" if sys.platform.startswith("win") else "rerun")
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return str(exe)
+    except ImportError:
+        pass
+    return _rerun_cli()
 
 WEB_PORT = 9090  # Rerun's own default
 BIND = "127.0.0.1"
@@ -64,7 +79,7 @@ class WebViewer:
         if not open_browser:
             env["BROWSER"] = "true"  # the browser it would open: `true URL`, which does nothing
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                     text=True, errors="replace", env=env)
+                                     text=True, errors="replace", env=env, start_new_session=True)
         self._last = []  # the child's last log lines, for an error message
         threading.Thread(target=self._drain, daemon=True).start()
         try:
@@ -106,13 +121,18 @@ class WebViewer:
             pass
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
+        """End the viewer's process group (its own session: the viewer and any child it started)."""
+        for sig, timeout in ((signal.SIGTERM, 10), (signal.SIGKILL, None)):
             try:
-                self.proc.wait(timeout=10)
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.proc.wait(timeout=timeout)
+                break
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+                continue
+        self.proc.wait()
 
 
 def serve(args, command, recording_of=None) -> int:
