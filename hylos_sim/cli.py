@@ -324,7 +324,7 @@ def cmd_sweep(args) -> int:
     written = sw.write_results(rows, out, csv=args.csv)
     print(sw.summarise(rows))
     if args.plot:
-        sw.plot_summary(rows, Path(args.plot))
+        sw.plot_summary(rows, Path(args.plot), spec)
         written.append(Path(args.plot))
     print("results: " + ", ".join(map(str, written)))
     return 1 if (args.check and not all(r["passed"] for r in rows)) else 0

@@ -3,12 +3,13 @@
     python scripts/screenshots.py                       # runs paper_slopes, writes docs/viewer_*.png
     python scripts/screenshots.py --rrd RUN.rrd --out /tmp/shots
 
-It serves the recording with Rerun's web viewer on loopback (``rerun RUN.rrd --web-viewer``,
-ports picked free), opens it in a headless Chromium started with a new empty profile (software
-WebGL: SwiftShader), waits until the viewer has drawn the recording (two screenshots in a row
-alike, the page no longer loading) and saves one screenshot of the whole layout, then one per
-tab of the legs' panel. Chromium is driven over its DevTools protocol (``websockets``, installed
-with rerun-sdk). Needs ``/usr/bin/chromium`` (Debian: ``apt-get install -y chromium``).
+It serves the recording with Rerun's web viewer on loopback (:class:`hylos_sim.record.webviewer.WebViewer`,
+as ``hylos-sim inspect RUN.rrd --serve``), opens it in a headless Chromium started with a new
+empty profile (software WebGL: SwiftShader), waits until the viewer has drawn the recording (two
+screenshots in a row alike) and saves a screenshot of the default layout, ``<name>_tab<k>.png``
+for each tab k of the layout's tab groups (the layout with tab k shown in each, loaded beside
+the recording as a blueprint file). Chromium is driven over its DevTools protocol (``websockets``,
+installed with rerun-sdk). Needs Chromium (Debian: ``apt-get install -y chromium``).
 """
 
 from __future__ import annotations
@@ -17,14 +18,12 @@ import argparse
 import base64
 import io
 import json
-import os
+
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
 import time
-import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -36,14 +35,9 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--hide-scrollbars",
                   "--remote-debugging-address=127.0.0.1", "--remote-debugging-port=0"]
 WIDTH, HEIGHT = 1600, 1000
+TABS = 4  # tabs in each of the layout's tab groups
 CHANGED_PIXELS = 0.002  # fraction: two screenshots in a row with fewer pixels changed are alike
-READY_TIMEOUT = 180.0  # s: the longest the viewer is given to load and draw the recording
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+READY_TIMEOUT = 300.0  # s: the longest the viewer is given to load and draw the recording
 
 
 def wait_for(what: str, check, timeout: float, proc: subprocess.Popen | None = None):
@@ -57,14 +51,6 @@ def wait_for(what: str, check, timeout: float, proc: subprocess.Popen | None = N
             raise SystemExit(f"screenshots: {what}: the process exited ({proc.returncode})")
         time.sleep(0.2)
     raise SystemExit(f"screenshots: {what}: not ready after {timeout:g} s")
-
-
-def answers(url: str) -> bool:
-    try:
-        with urllib.request.urlopen(url, timeout=2) as r:
-            return r.status == 200
-    except OSError:
-        return False
 
 
 class Page:
@@ -106,7 +92,10 @@ def settled(page: Page, min_bytes: int = 60_000):
     state: dict = {}
 
     def check():
-        png = page.screenshot()
+        try:
+            png = page.screenshot()
+        except RuntimeError:  # between two documents while the page loads: "Not attached to an active page"
+            return None
         img = Image.open(io.BytesIO(png)).convert("RGB")
         prev = state.get("img")
         state["img"] = img
@@ -118,11 +107,22 @@ def settled(page: Page, min_bytes: int = 60_000):
     return check
 
 
-def make_recording(out: Path) -> Path:
-    rrd = out / "paper_slopes.rrd"
-    subprocess.run([sys.executable, "-m", "hylos_sim", "run", "paper_slopes", "--quiet", "--rrd", str(rrd)],
-                   check=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL)
-    return rrd
+def recording_and_log(rrd: Path | None, tmp: Path):
+    """The recording to show (paper_slopes run now unless given) and its run's log, for the layout."""
+    from hylos_sim.sim.run import run_scenario
+    from hylos_sim.sim.simulation import Simulation
+
+    if rrd is None:
+        from hylos_sim.data import scenario_path
+
+        sim = Simulation.from_file(scenario_path("paper_slopes"))
+        rrd = run_scenario(sim, rrd=tmp / "paper_slopes.rrd").recording
+        return rrd, sim.log
+    from hylos_sim.record.readback import RecordingReader
+    from hylos_sim.scenario import scenario_from_dict
+
+    with RecordingReader(rrd) as rec:
+        return rrd, Simulation(scenario_from_dict(rec.scenario, str(rrd))).log
 
 
 def shrink(png: bytes, path: Path, width: int) -> None:
@@ -135,56 +135,63 @@ def shrink(png: bytes, path: Path, width: int) -> None:
     img.save(path, optimize=True)
 
 
+def shoot(chromium: str, files: list[Path], profile: Path) -> bytes:
+    """One screenshot of the web viewer serving ``files``, once drawn."""
+    from hylos_sim.record.webviewer import WebViewer
+
+    viewer = WebViewer(*files, web_port=0, open_browser=False)
+    chrome = None
+    try:
+        profile.mkdir()
+        chrome = subprocess.Popen([chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--window-size={WIDTH},{HEIGHT}",
+                                   "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        port_file = profile / "DevToolsActivePort"
+        port = int(wait_for("Chromium", lambda: port_file.exists() and port_file.read_text().split("\n")[0], 60, chrome))
+        targets = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10).read())
+        page = Page(next(t for t in targets if t["type"] == "page")["webSocketDebuggerUrl"])
+        try:
+            page.call("Emulation.setDeviceMetricsOverride", width=WIDTH, height=HEIGHT, deviceScaleFactor=1, mobile=False)
+            page.call("Page.navigate", url=viewer.url)
+            t0 = time.monotonic()
+            png = wait_for("the recording drawn", settled(page), READY_TIMEOUT)
+            print(f"screenshots: drawn after {time.monotonic() - t0:.0f} s", file=sys.stderr)
+            return png
+        finally:
+            page.close()
+    finally:
+        if chrome is not None:
+            chrome.terminate()
+            chrome.wait(timeout=30)
+        viewer.stop()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rrd", type=Path, help="recording to show (default: run paper_slopes)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder for the PNGs (default: docs/)")
     ap.add_argument("--name", default="viewer_paper_slopes", help="file name stem of the PNGs")
     ap.add_argument("--width", type=int, default=1400, help="width of the saved PNGs (px)")
+    ap.add_argument("--tabs", type=int, nargs="*", default=list(range(TABS)), help="the tabs to shoot (default: all)")
     ap.add_argument("--chromium", default=shutil.which("chromium") or "/usr/bin/chromium")
     args = ap.parse_args(argv)
-    rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     if not Path(args.chromium).exists():
         raise SystemExit(f"screenshots: no Chromium at {args.chromium} (apt-get install -y chromium)")
+    from hylos_sim.record.blueprint import default_blueprint
+    from hylos_sim.record.recording import APP_ID
+
+    args.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="hylos-shots-") as tmp:
         tmp = Path(tmp)
-        rrd = args.rrd or make_recording(tmp)
-        web, grpc = free_port(), free_port()
-        procs = []
-        try:
-            viewer = subprocess.Popen([rerun, str(rrd), "--web-viewer", "--web-viewer-port", str(web), "--port", str(grpc),
-                                       "--bind", "127.0.0.1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                      env={**os.environ, "BROWSER": "true"})  # no browser opened by rerun itself
-            procs.append(viewer)
-            wait_for("the web viewer", lambda: answers(f"http://127.0.0.1:{web}/"), 60, viewer)
-            profile = tmp / "profile"
-            profile.mkdir()
-            chrome = subprocess.Popen([args.chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
-                                       f"--window-size={WIDTH},{HEIGHT}", "about:blank"],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            procs.append(chrome)
-            port_file = profile / "DevToolsActivePort"
-            port = int(wait_for("Chromium", lambda: port_file.exists() and port_file.read_text().split("\n")[0], 60, chrome))
-            targets = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10).read())
-            page = Page(next(t for t in targets if t["type"] == "page")["webSocketDebuggerUrl"])
-            page.call("Emulation.setDeviceMetricsOverride", width=WIDTH, height=HEIGHT, deviceScaleFactor=1, mobile=False)
-            source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
-            page.call("Page.navigate", url=f"http://127.0.0.1:{web}/?url={source}")
-            t0 = time.monotonic()
-            png = wait_for("the recording drawn", settled(page), READY_TIMEOUT)
-            print(f"screenshots: drawn after {time.monotonic() - t0:.0f} s", file=sys.stderr)
-            args.out.mkdir(parents=True, exist_ok=True)
-            path = args.out / f"{args.name}.png"
+        rrd, log = recording_and_log(args.rrd, tmp)
+        for k in args.tabs:
+            files = [rrd]
+            if k:  # tab 0 is the recording's own layout
+                files.append(tmp / f"tab{k}.rbl")
+                default_blueprint(log.scenario.recording.scene, log, tab=k).save(APP_ID, files[-1])
+            png = shoot(args.chromium, files, tmp / f"profile{k}")
+            path = args.out / (f"{args.name}.png" if k == 0 else f"{args.name}_tab{k}.png")
             shrink(png, path, args.width)
             print(f"screenshots: {path}")
-            page.close()
-        finally:
-            for p in reversed(procs):
-                p.terminate()
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
     return 0
 
 

@@ -81,7 +81,7 @@ def default_blueprint(scene: bool = True, log=None, tab: int = 0) -> rrb.Bluepri
         middle.insert(0, _scene_view(log))
     return rrb.Blueprint(
         rrb.Horizontal(posture, rrb.Vertical(*middle, row_shares=[3, 2] if scene else None),
-                       rrb.Vertical(joints, servos, contacts), column_shares=[5, 4, 5]),
+                       rrb.Vertical(joints, servos, contacts), column_shares=[11, 8, 10]),
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),

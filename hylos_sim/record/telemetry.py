@@ -58,6 +58,7 @@ BOUND_LINES = {
 }
 TOP = np.array([1.0, -1.0])  # world (x, y) -> the top view's (x, -y): a 2D view's y axis points down
 FOOTPRINT = [LEGS.index(leg) for leg in ("fl", "fr", "rr", "rl", "fl")]
+FOOTPRINT_COLOR = [230, 120, 30]  # the platform's orange
 SERVO_GROUPS = {"hip": 0, "knee": 1, "steer": 2, "wheel": 3}  # group -> joint index in JOINTS
 
 
@@ -339,7 +340,8 @@ class Telemetry:
         base = log.qpos[rows, rlog.idx.root_qpos: rlog.idx.root_qpos + 2]
         self.rec.send_columns("/top/robot", [tc], rr.Points2D.columns(positions=base * TOP, radii=np.full(len(t), 0.03)))
         wheels = log.wheel_pos[rows][:, FOOTPRINT, :2] * TOP  # (n, 5, 2): fl, fr, rr, rl, fl
-        self.rec.send_columns("/top/robot/footprint", [tc], rr.LineStrips2D.columns(strips=list(wheels)))
+        self.rec.send_columns("/top/robot/footprint", [tc], rr.LineStrips2D.columns(
+            strips=list(wheels), colors=np.tile(FOOTPRINT_COLOR, (len(t), 1)), radii=np.full(len(t), 0.02)))
         # the path so far, decimated; one strip, re-sent each batch
         self.rec.set_time("sim_time", duration=np.timedelta64(int(time_ns(t[-1])), "ns"))
         xy = log.qpos[: b: PATH_DECIMATE, rlog.idx.root_qpos: rlog.idx.root_qpos + 2]

@@ -65,15 +65,16 @@ def _answers(port: int) -> bool:
 
 
 class WebViewer:
-    """A running web viewer; :meth:`stop` ends it. ``recording``: a file to serve (else it waits for a run)."""
+    """A running web viewer; :meth:`stop` ends it. ``files``: recordings (and blueprints, ``.rbl``) to
+    serve; none: it waits for a run to stream into it."""
 
-    def __init__(self, recording: Path | None = None, web_port: int = WEB_PORT, open_browser: bool = True):
+    def __init__(self, *files: Path, web_port: int = WEB_PORT, open_browser: bool = True):
         cli = rerun_cli()
         if cli is None:
             raise HylosError("--serve: no `rerun` executable (it is installed with rerun-sdk)")
-        self.web_port = web_port if _port_free(web_port) else _free_port()
+        self.web_port = web_port if web_port and _port_free(web_port) else _free_port()
         self.grpc_port = _free_port()
-        cmd = [cli, *([str(recording)] if recording is not None else []), "--web-viewer", "--bind", BIND,
+        cmd = [cli, *map(str, files), "--web-viewer", "--bind", BIND,
                "--port", str(self.grpc_port), "--web-viewer-port", str(self.web_port)]
         env = dict(os.environ)
         if not open_browser:

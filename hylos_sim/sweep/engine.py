@@ -44,6 +44,7 @@ from ..config import load_config, read_toml
 from ..errors import ConfigError, HylosError
 from ..files import atomic_path, check_name, pyplot
 from .runs import failed_row, run_id, run_one  # noqa: F401 (run_one: part of this module's interface)
+from .plots import plot_summary  # noqa: F401 (the sweep's plot: hylos_sim/sweep/plots.py)
 
 GRID_SPECS = ("range", "linspace")
 RANDOM_SPECS = ("uniform", "normal", "randint", "choice")
@@ -569,23 +570,3 @@ def summarise(rows: list[dict], worst: int = 5) -> str:
                               + (f"; {r['failures'][0]}" if r["failures"] else ""))
         lines.append(f"    {r['run_id']} {json.dumps(r['overrides'], sort_keys=True)}: {what}")
     return "\n".join(lines)
-
-
-def plot_summary(rows: list[dict], out: Path) -> None:
-    plt = pyplot()
-    ok = [r for r in rows if r["metrics"].get("pitch_error_max_deg") is not None]
-    p = [r["metrics"]["pitch_error_max_deg"] for r in ok]
-    q = [r["metrics"]["roll_error_max_deg"] for r in ok]
-    colors = ["C2" if r["passed"] else "C3" for r in ok]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    axes[0].scatter(p, q, c=colors, s=18)
-    axes[0].set_xlabel("max pitch error (deg)")
-    axes[0].set_ylabel("max roll error (deg)")
-    axes[0].set_title("each run (green: kept its bounds)")
-    axes[1].hist([p, q], bins=20, label=["pitch", "roll"])
-    axes[1].set_xlabel("max error (deg)")
-    axes[1].legend()
-    fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
