@@ -19,6 +19,7 @@ import rerun.blueprint as rrb
 from conftest import ctrl_c_works
 from hylos_sim.record.blueprint import default_blueprint
 from hylos_sim.record.readback import RecordingError, RecordingReader
+from hylos_sim.record.telemetry import FOLLOW_CAMERA
 from hylos_sim.record.webviewer import WebViewer
 from hylos_sim.scenario import SCENARIO_DIR
 from hylos_sim.sim.run import run_scenario
@@ -51,22 +52,40 @@ def test_every_time_series_view_shows_the_whole_run():
     assert {"/posture/pitch", "/posture/roll", "/tracking/cross_track", "/servos/hip", "/servos/wheel"} <= origins
 
 
-def test_the_3d_view_follows_the_robot_and_the_top_view_frames_the_path():
+def test_the_3d_view_looks_through_the_following_camera_and_the_top_view_frames_the_path():
     sim = Simulation.from_file(SCENARIO_DIR / "paper_slopes.toml", {})
     bp = default_blueprint(True, sim.log)
     (view3d,) = [v for v in views(bp.root_container) if isinstance(v, rrb.Spatial3DView)]
     eye = view3d.properties["EyeControls3D"]
-    assert eye.tracking_entity.as_arrow_array().to_pylist() == ["/world/robot/boxes"]
-    (pos,) = eye.position.as_arrow_array().to_pylist()
-    (target,) = eye.look_target.as_arrow_array().to_pylist()
-    distance = np.linalg.norm(np.subtract(pos, target))
-    assert 1.5 < distance < 4.0  # legs and the ground around them: not a speck, not inside the robot
-    assert abs(target[0] - sim.log.path.x[0]) < 1e-5  # looking at the start (float32)
+    assert eye.tracking_entity.as_arrow_array().to_pylist() == [FOLLOW_CAMERA]
     (top,) = [v for v in views(bp.root_container) if isinstance(v, rrb.Spatial2DView)]
     (box,) = top.properties["VisualBounds2D"].range.as_arrow_array().to_pylist()
     xs = box["x_range"]
     assert xs[0] < min(sim.log.path.x) and xs[1] > max(sim.log.path.x)  # the whole path
     assert not [v for v in views(default_blueprint(False, sim.log).root_container) if isinstance(v, rrb.Spatial3DView)]
+
+
+def test_the_following_camera_moves_with_the_platform_and_looks_at_it(tmp_path):
+    sim = Simulation.from_file(SCENARIO_DIR / "paper_slopes.toml", {"run.duration": 1.0})
+    out = run_scenario(sim, rrd=tmp_path / "r.rrd")
+    with RecordingReader(out.recording) as rec:
+        table = rec._dataset.filter_contents([FOLLOW_CAMERA]).reader(index="sim_time").to_arrow_table()
+    t = np.array(table.column("sim_time").to_pylist(), dtype="timedelta64[ns]").astype(float) / 1e9
+    pos = np.array([row[0] for row in table.column(f"{FOLLOW_CAMERA}:Transform3D:translation").to_pylist()])
+    quat = np.array([row[0] for row in table.column(f"{FOLLOW_CAMERA}:Transform3D:quaternion").to_pylist()])
+    assert len(t) == 20  # the scene rate, 20 Hz
+    rows = np.searchsorted(sim.truth.view("time"), t - 1e-9)
+    centre = sim.truth.view("qpos")[rows, sim.log.idx.root_qpos: sim.log.idx.root_qpos + 3]
+    offset = pos - centre
+    np.testing.assert_allclose(offset, np.tile(offset[0], (len(t), 1)), atol=1e-5)  # moves with the platform
+    assert 1.5 < np.linalg.norm(offset[0]) < 4.0  # the legs and the ground around them: not a speck, not inside
+    assert offset[0, 2] > 0.5  # from above
+    from scipy.spatial.transform import Rotation
+
+    forward = Rotation.from_quat(quat).apply([0.0, 0.0, 1.0])  # RDF: the camera looks along its +z
+    np.testing.assert_allclose(forward, -offset / np.linalg.norm(offset, axis=1, keepdims=True), atol=1e-5)
+    down = Rotation.from_quat(quat).apply([0.0, 1.0, 0.0])
+    assert np.all(down[:, 2] < 0)  # the image's down is the world's down: not upside down
 
 
 def test_bounds_and_torque_limits_are_recorded_as_lines(tmp_path):

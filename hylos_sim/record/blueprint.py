@@ -1,8 +1,8 @@
 """The default Rerun blueprint saved with every recording: a layout readable at once.
 
 Three columns. Left: pitch, roll and cross-track error with the scenario's bounds drawn (red).
-Middle: the 3D view, following the robot from behind and above at a distance that shows the legs
-and the ground around them, and the top view of the whole path, to scale, over the shaded terrain.
+Middle: the 3D view, through a camera following the robot from behind and above at a distance
+that shows the legs and the ground around them (:data:`.telemetry.FOLLOW_OFFSET`), and the top view of the whole path, to scale, over the shaded terrain.
 Right: three tab groups, the joints (hip and knee angles, steering, wheel speed, joint speeds), the
 servos' torques against their limits (red), and the contacts (normal force, slip), the force-angle
 margin and the heading error.
@@ -22,9 +22,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .telemetry import FOLLOW_CAMERA
+
 TIMELINE = "sim_time"
-EYE_OFFSET = (-1.6, -1.9, 1.3)  # m, from the robot: behind, to the right, above (the robot is ~0.7 m long)
-EYE_TARGET_HEIGHT = 0.15  # m above the start point the 3D view first looks at
 TOP_MARGIN = 0.6  # m around the path in the top view (the robot's half length and some)
 LEGS_KEY = "fl orange, fr blue, rl yellow, rr green"
 BOUNDS_KEY = "bounds red"
@@ -78,7 +78,7 @@ def default_blueprint(scene: bool = True, log=None, tab: int = 0) -> rrb.Bluepri
     )
     middle = [_top_view(log)]
     if scene:
-        middle.insert(0, _scene_view(log))
+        middle.insert(0, _scene_view())
     return rrb.Blueprint(
         rrb.Horizontal(posture, rrb.Vertical(*middle, row_shares=[3, 2] if scene else None),
                        rrb.Vertical(joints, servos, contacts), column_shares=[11, 8, 10]),
@@ -88,13 +88,12 @@ def default_blueprint(scene: bool = True, log=None, tab: int = 0) -> rrb.Bluepri
     )
 
 
-def _scene_view(log) -> rrb.Spatial3DView:
-    """The 3D view following the robot (its boxes: the platform and the legs) from behind and above."""
-    eye = None
-    if log is not None:
-        start = np.array([log.path.x[0], log.path.y[0], float(log.terrain.height(log.path.x[0], log.path.y[0])) + EYE_TARGET_HEIGHT])
-        eye = rrb.EyeControls3D(kind="Orbital", position=start + EYE_OFFSET, look_target=start, eye_up=[0, 0, 1],
-                                tracking_entity="/world/robot/boxes")
+def _scene_view() -> rrb.Spatial3DView:
+    """The 3D view through the recording's following camera (:data:`.telemetry.FOLLOW_CAMERA`), behind and
+    above the robot: the camera's pose is in the data, so the view does not depend on what has loaded
+    when the viewer first draws it (tracking the robot's own boxes did: one load in two the eye
+    started inside the platform). Orbiting the view leaves the camera."""
+    eye = rrb.EyeControls3D(tracking_entity=FOLLOW_CAMERA, eye_up=[0, 0, 1])
     return rrb.Spatial3DView(origin="/world", name="3D: the robot followed; contact forces red, normals green (true), yellow (estimated)",
                              eye_controls=eye, line_grid=rrb.LineGrid3D(visible=False))
 

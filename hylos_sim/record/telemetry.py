@@ -23,6 +23,8 @@ Entity paths (the public ones are listed in the README), on the ``sim_time`` tim
   ``/servos/<group>/limit_{max,min}``: its torque limit (the actuator's forcerange), constant lines
 * 3D (``/world``): ``terrain`` mesh, ``path/{reference,actual}``, ``robot/{boxes,capsules,cylinders}``
   (the model's visual geoms, posed in the world), ``contacts/{points,force,normal_true,normal_estimated}``
+* ``/world/follow_camera``: a camera (pinhole) :data:`FOLLOW_OFFSET` from the platform, looking at
+  it, moving with it (not turning with it); the default 3D view looks through it
 * top view (``/top``, seen from above: x right, y up, so the view's (x, -y)): ``terrain`` (the
   heights as a shaded image, to scale), ``path/{reference,actual}``, ``robot`` (the platform's
   centre) and ``robot/footprint`` (the quadrilateral through the four wheel centres)
@@ -59,6 +61,9 @@ BOUND_LINES = {
 TOP = np.array([1.0, -1.0])  # world (x, y) -> the top view's (x, -y): a 2D view's y axis points down
 FOOTPRINT = [LEGS.index(leg) for leg in ("fl", "fr", "rr", "rl", "fl")]
 FOOTPRINT_COLOR = [230, 120, 30]  # the platform's orange
+FOLLOW_CAMERA = "/world/follow_camera"  # the 3D view's camera: it follows the robot (the blueprint tracks it)
+FOLLOW_OFFSET = np.array([-1.6, -1.9, 1.3])  # m from the platform, fixed world directions: behind, right, above
+FOLLOW_FOV = 50.0  # deg, vertical
 SERVO_GROUPS = {"hip": 0, "knee": 1, "steer": 2, "wheel": 3}  # group -> joint index in JOINTS
 
 
@@ -115,6 +120,8 @@ class Telemetry:
             rec.log("/world/path/reference", rr.LineStrips3D([np.c_[ref, z]], colors=[[60, 170, 60]], radii=[0.008]), static=True)
             self._log_terrain()
             self._log_robot_geometry()
+            rec.log(FOLLOW_CAMERA, rr.Pinhole(fov_y=np.radians(FOLLOW_FOV), aspect_ratio=4 / 3, camera_xyz=rr.ViewCoordinates.RDF,
+                                              image_plane_distance=0.05), static=True)
 
     def _log_bounds(self) -> None:
         """The scenario's bounds as constant lines from the settle time to the end (:data:`BOUND_LINES`)."""
@@ -289,6 +296,15 @@ class Telemetry:
             ok = log.in_contact(rows)
             self._arrows("/world/contacts/normal_estimated", tc, origin, n * NORMAL_LENGTH, ok, [250, 200, 40])
 
+    def _follow(self, tc, centre: np.ndarray) -> None:
+        """The following camera's poses: at ``centre`` (n, 3) + :data:`FOLLOW_OFFSET`, looking at ``centre``."""
+        forward = -FOLLOW_OFFSET / np.linalg.norm(FOLLOW_OFFSET)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        rot = np.stack([right, np.cross(forward, right), forward], axis=1)  # columns: x right, y down, z forward (RDF)
+        quat = np.tile(matrix_to_xyzw(rot), (len(centre), 1))
+        self.rec.send_columns(FOLLOW_CAMERA, [tc], rr.Transform3D.columns(translation=centre + FOLLOW_OFFSET, quaternion=quat))
+
     def _arrows(self, path, tc, origins, vectors, mask, color) -> None:
         counts = mask.sum(axis=1)
         self.rec.send_columns(path, [tc], rr.Arrows3D.columns(
@@ -337,6 +353,7 @@ class Telemetry:
         self._arrows("/world/contacts/force", tc, cpos, force * FORCE_SCALE, ok, [230, 60, 60])
         n_true = rlog.terrain.normal(cpos[..., 0], cpos[..., 1])
         self._arrows("/world/contacts/normal_true", tc, cpos, n_true * NORMAL_LENGTH, ok, [60, 200, 90])
+        self._follow(tc, log.qpos[rows, rlog.idx.root_qpos: rlog.idx.root_qpos + 3])
         base = log.qpos[rows, rlog.idx.root_qpos: rlog.idx.root_qpos + 2]
         self.rec.send_columns("/top/robot", [tc], rr.Points2D.columns(positions=base * TOP, radii=np.full(len(t), 0.03)))
         wheels = log.wheel_pos[rows][:, FOOTPRINT, :2] * TOP  # (n, 5, 2): fl, fr, rr, rl, fl
