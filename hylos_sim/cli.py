@@ -404,7 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--batch", type=int, metavar="N", help="runs a worker steps in lock-step (default: from cores and memory)")
     sw.add_argument("--csv", action="store_true", help="also write results.csv")
     sw.add_argument("--rrd", action="store_true", help="write each run's recording into <out>/rrd/")
-    sw.add_argument("--plot", metavar="OUT.png", help="draw the spread of the errors (needs matplotlib)")
+    sw.add_argument("--plot", metavar="OUT.png", help="draw each bounded metric against each varied key, the bounds drawn (needs matplotlib)")
     sw.add_argument("--fresh", action="store_true", help="forget finished runs instead of resuming")
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")

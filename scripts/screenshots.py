@@ -18,8 +18,8 @@ import argparse
 import base64
 import io
 import json
-
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -37,6 +37,7 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
 WIDTH, HEIGHT = 1600, 1000
 TABS = 4  # tabs in each of the layout's tab groups
 CHANGED_PIXELS = 0.002  # fraction: two screenshots in a row with fewer pixels changed are alike
+MIN_COLOURFUL = 0.006  # share of coloured pixels of a drawn layout (paper_slopes: 0.014; the welcome page: 0.0025)
 READY_TIMEOUT = 300.0  # s: the longest the viewer is given to load and draw the recording
 
 
@@ -83,9 +84,18 @@ class Page:
         self.ws.close()
 
 
+def colourful(img) -> float:
+    """The share of strongly coloured pixels: the layout's traces, bounds and robot (Rerun's own pages,
+    loading and welcome, are grey)."""
+    import numpy as np
+
+    hsv = np.asarray(img.convert("HSV"), dtype=float) / 255
+    return float(np.mean((hsv[..., 1] > 0.5) & (hsv[..., 2] > 0.3)))
+
+
 def settled(page: Page, min_bytes: int = 60_000):
-    """A screenshot once two taken a second apart are alike and large enough to hold a drawn layout
-    (the loading page is a few kB)."""
+    """A screenshot once three taken in a row are alike, large enough to hold a drawn layout (the
+    loading page is a few kB) and coloured as the layout is (not Rerun's welcome page)."""
     import numpy as np
     from PIL import Image, ImageChops
 
@@ -99,10 +109,12 @@ def settled(page: Page, min_bytes: int = 60_000):
         img = Image.open(io.BytesIO(png)).convert("RGB")
         prev = state.get("img")
         state["img"] = img
-        if len(png) < min_bytes or prev is None:
+        if len(png) < min_bytes or prev is None or colourful(img) < MIN_COLOURFUL:
+            state["alike"] = 0
             return None
         changed = np.count_nonzero(np.asarray(ImageChops.difference(img, prev)).max(axis=2) > 8)
-        return png if changed < CHANGED_PIXELS * img.width * img.height else None
+        state["alike"] = state.get("alike", 0) + 1 if changed < CHANGED_PIXELS * img.width * img.height else 0
+        return png if state["alike"] >= 2 else None
 
     return check
 
@@ -126,13 +138,14 @@ def recording_and_log(rrd: Path | None, tmp: Path):
 
 
 def shrink(png: bytes, path: Path, width: int) -> None:
-    """Save ``png`` scaled to ``width`` pixels (the traces' colours kept: no palette)."""
+    """Save ``png`` scaled to ``width`` pixels, on a 256-colour palette (octree, no dithering: the traces'
+    colours kept, a quarter of the RGB file's size; median cut on 128 colours merged the legs' colours)."""
     from PIL import Image
 
     img = Image.open(io.BytesIO(png)).convert("RGB")
     if img.width != width:
         img = img.resize((width, round(img.height * width / img.width)), Image.LANCZOS)
-    img.save(path, optimize=True)
+    img.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE).save(path, optimize=True)
 
 
 def shoot(chromium: str, files: list[Path], profile: Path) -> bytes:
@@ -174,6 +187,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tabs", type=int, nargs="*", default=list(range(TABS)), help="the tabs to shoot (default: all)")
     ap.add_argument("--chromium", default=shutil.which("chromium") or "/usr/bin/chromium")
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # SIGTERM unwinds too: Chromium and the viewer are stopped
     if not Path(args.chromium).exists():
         raise SystemExit(f"screenshots: no Chromium at {args.chromium} (apt-get install -y chromium)")
     from hylos_sim.record.blueprint import default_blueprint

@@ -71,7 +71,7 @@ def test_a_key_of_vectors_is_drawn_on_labelled_ticks():
     rows = [row(i, {"controller.kp": g}, pitch=1.0 + i) for i, g in enumerate(gains)]
     fig = summary_figure(rows, BOUNDS)
     ax = fig.axes[0]
-    assert [t.get_text() for t in ax.get_xticklabels()] == ["[1.0, 1.0]", "[2.0, 2.0]", "[4.0, 2.0]"]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["[1,1]", "[2,2]", "[4,2]"]
     assert set(texts(ax)) == {rows[i]["run_id"][:7] for i in range(3)}  # no seed: labelled by run id
 
 

@@ -12,8 +12,10 @@ The views' time axes are not linked: in Rerun 0.41 a linked axis (``TimeAxis(lin
 takes the viewer's shared range, a window around the time cursor that no blueprint field sets (the
 view's ``view_range`` and the time panel's selection are ignored, tried: a 76 s run showed
 43-105 s), so each view is ``Independent`` with the same whole-run range. The views name their series and colours in
-their titles (legs: fl orange, fr blue, rl yellow, rr green), so the legends, which would cover
-the traces in panels this small, are hidden; hovering a trace names it.
+their titles, so the legends, which would cover the traces in panels this small, are hidden;
+hovering a trace names it. The tab groups' views have short names, so that the four tabs fit
+their title bar; in them the legs are fl orange, fr blue, rl yellow, rr green
+(:data:`.telemetry.LEG_COLORS`), the torque limits and the heading bound red.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ from .telemetry import FOLLOW_CAMERA
 
 TIMELINE = "sim_time"
 TOP_MARGIN = 0.6  # m around the path in the top view (the robot's half length and some)
-LEGS_KEY = "fl orange, fr blue, rl yellow, rr green"
 BOUNDS_KEY = "bounds red"
 
 
@@ -60,20 +61,21 @@ def default_blueprint(scene: bool = True, log=None, tab: int = 0) -> rrb.Bluepri
         _series("/posture/roll", f"roll (deg): true blue, measured grey, desired green, ground black, {BOUNDS_KEY}", duration),
         _series("/tracking/cross_track", f"cross-track error (m), {BOUNDS_KEY}", duration),
     )
+    # tabs: short names, so that a group's four fit its title bar
     joints = _tabs(
-        _series("/joints", f"hip and knee angles (deg): {LEGS_KEY}", duration, contents=["/joints/hip", "/joints/knee"]),
-        _series("/steering", f"steering (deg): actual and target, {LEGS_KEY}", duration),
-        _series("/joints/wheel_speed", f"wheel speed (rad/s): {LEGS_KEY}", duration),
-        _series("/joints", "joint speed: actual and commanded (rad/s)", duration, contents=["/joints/velocity", "/joints/command"]),
+        _series("/joints", "hip, knee (deg)", duration, contents=["/joints/hip", "/joints/knee"]),
+        _series("/steering", "steering (deg)", duration),
+        _series("/joints/wheel_speed", "wheel (rad/s)", duration),
+        _series("/joints", "joint speeds", duration, contents=["/joints/velocity", "/joints/command"]),
         tab=tab,
     )
-    servos = _tabs(*(_series(f"/servos/{g}", f"{g} torque (N m): {LEGS_KEY}; limits red", duration)
-                     for g in ("hip", "knee", "steer", "wheel")), tab=tab)
+    servos = _tabs(*(_series(f"/servos/{g}", f"{g} torque (N m)", duration) for g in ("hip", "knee", "steer", "wheel")),
+                   tab=tab)
     contacts = _tabs(
-        _series("/contacts/normal_force", f"wheel normal force (N): {LEGS_KEY}", duration),
-        _series("/contacts/slip", f"contact slip (m/s): {LEGS_KEY}", duration),
-        _series("/stability", "force-angle stability margin (N m)", duration),
-        _series("/tracking/heading_error", f"heading error (deg), {BOUNDS_KEY}", duration),
+        _series("/contacts/normal_force", "normal force (N)", duration),
+        _series("/contacts/slip", "slip (m/s)", duration),
+        _series("/stability", "stability (N m)", duration),
+        _series("/tracking/heading_error", "heading (deg)", duration),
         tab=tab,
     )
     middle = [_top_view(log)]

@@ -36,7 +36,10 @@ def _label(name: str) -> str:
 
 
 def _short(v) -> str:
-    text = v if isinstance(v, str) else json.dumps(v)
+    if isinstance(v, list) and all(isinstance(x, (int, float)) for x in v):
+        text = "[" + ",".join(f"{x:g}" for x in v) + "]"  # a gain vector: [4,4,2,1,1,1,1]
+    else:
+        text = v if isinstance(v, str) else json.dumps(v)
     return text if len(text) <= 18 else text[:15] + "..."
 
 
