@@ -171,15 +171,15 @@ def _print_summary(info: dict) -> None:
 
 
 def cmd_inspect(args) -> int:
-    if args.serve:
-        from .record.webviewer import serve
-
-        return serve(args, cmd_inspect, recording_of=lambda a: a.recording)
     from .files import check_output
     from .record.readback import RecordingReader, plot, summary
 
     from .report import inspect_report, scenario_differences
 
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_inspect, recording_of=lambda a: a.recording)
     if args.json:
         check_output(args.json, "--json")
     if args.plot:
@@ -381,8 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd)")
     out.add_argument("--no-rrd", action="store_true", help="write no recording")
     run.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
-    run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     run.add_argument("--serve", action="store_true", help="stream to Rerun's web viewer served here (loopback), until Ctrl-C")
+    run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa)")
     run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON (docs/json.md)")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")

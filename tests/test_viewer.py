@@ -178,6 +178,13 @@ def test_serve_answers_on_its_ports_until_ctrl_c(tmp_path, command):
             proc.wait()
 
 
+def test_serve_with_another_viewer_is_refused_before_the_run(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hylos_sim", "run", "flat_line", "--serve", "--spawn", "--rrd", str(tmp_path / "r.rrd")],
+                       capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert r.returncode == 2 and "--serve" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "r.rrd").exists()
+
+
 def test_a_taken_web_port_is_replaced_by_a_free_one():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

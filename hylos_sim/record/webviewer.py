@@ -139,6 +139,8 @@ class WebViewer:
 def serve(args, command, recording_of=None) -> int:
     """Run ``command(args)`` with the web viewer: before it, streaming the run into it (``run``), or
     after it, serving the file ``recording_of(args)`` names (``inspect``); then serve until Ctrl-C."""
+    if getattr(args, "connect", None) or getattr(args, "spawn", False):
+        raise HylosError("--serve: the run streams to one viewer: give --serve, --spawn or --connect, not two")
     args.serve = False
     viewer = None
     try:
