@@ -69,7 +69,7 @@ def default_blueprint(scene: bool = True, log=None, tab: int = 0) -> rrb.Bluepri
         _series("/joints", "joint speeds", duration, contents=["/joints/velocity", "/joints/command"]),
         tab=tab,
     )
-    servos = _tabs(*(_series(f"/servos/{g}", f"{g} torque (N m)", duration) for g in ("hip", "knee", "steer", "wheel")),
+    servos = _tabs(*(_series(f"/servos/{g}", f"{g} torque", duration) for g in ("hip", "knee", "steer", "wheel")),  # N m
                    tab=tab)
     contacts = _tabs(
         _series("/contacts/normal_force", "normal force (N)", duration),
