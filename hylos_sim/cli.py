@@ -110,6 +110,10 @@ def quiet_line(sc, out) -> str:
 
 
 def cmd_run(args) -> int:
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_run)
     from .sim.run import run_scenario
     from .sim.simulation import Simulation
 
@@ -200,6 +204,10 @@ def cmd_inspect(args) -> int:
 
     from .report import inspect_report, scenario_differences
 
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_inspect, recording_of=lambda a: a.recording)
     if args.json:
         check_output(args.json, "--json")
     if args.plot:
@@ -342,7 +350,7 @@ def cmd_sweep(args) -> int:
     written = sw.write_results(rows, out, csv=args.csv)
     print(sw.summarise(rows))
     if args.plot:
-        sw.plot_summary(rows, Path(args.plot))
+        sw.plot_summary(rows, Path(args.plot), spec)
         written.append(Path(args.plot))
     print("results: " + ", ".join(map(str, written)))
     return 1 if (args.check and not all(r["passed"] for r in rows)) else 0
@@ -420,6 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd, none with --video)")
     out.add_argument("--no-rrd", action="store_true", help="write no recording")
     run.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
+    run.add_argument("--serve", action="store_true", help="stream to Rerun's web viewer served here (loopback), until Ctrl-C")
     run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa); "
                      "with --video no recording is written unless --rrd is given")
@@ -433,6 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--compare", metavar="OTHER.rrd", help="put a second run beside it, with the differences")
     ins.add_argument("--json", metavar="PATH", help=f"write the summary as JSON, in the shape of `run --json` ({DOCS_DIR / 'json.md'})")
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
+    ins.add_argument("--serve", action="store_true", help="show the recording in Rerun's web viewer served here (loopback), until Ctrl-C")
     ins.add_argument("--video", metavar="OUT.mp4", help="film the recorded run (its scenario is run again, the same run bit for bit)")
     ins.set_defaults(func=cmd_inspect)
     sw = sub.add_parser("sweep", help="run a parameter sweep in lock-step batches (local processes, or Dask with --address); one results table")
@@ -443,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--batch", type=int, metavar="N", help="runs a worker steps in lock-step (default: from cores and memory)")
     sw.add_argument("--csv", action="store_true", help="also write results.csv")
     sw.add_argument("--rrd", action="store_true", help="write each run's recording into <out>/rrd/")
-    sw.add_argument("--plot", metavar="OUT.png", help="draw the spread of the errors (needs matplotlib)")
+    sw.add_argument("--plot", metavar="OUT.png", help="draw each bounded metric against each varied key, the bounds drawn (needs matplotlib)")
     sw.add_argument("--fresh", action="store_true", help="forget finished runs instead of resuming")
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
