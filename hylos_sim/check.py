@@ -25,6 +25,7 @@ from .errors import ConfigError, HylosError
 from .sweep.gates import PER_RUN, GateResult, judge, seed_overrides
 
 JSON_FORMAT = "hylos-sim check 1"
+JOBS_PER_WORKER = 4  # batches a worker gets at least (smaller batches where needed): the load balances
 
 
 @dataclass
@@ -130,10 +131,13 @@ def run_all(checks: list[ScenarioCheck], workers: int | None = None, batch: int 
 
     total = sum(len(c.seeds) for c in checks)
     how = batches.plan(total, workers=workers, batch=batch)
+    size = how.batch if batch is not None else max(1, min(how.batch, math.ceil(total / (JOBS_PER_WORKER * how.workers))))
     jobs = []
     for c in checks:
         points = [c.point(k) for k in c.seeds]
-        jobs += [(c, group) for group in batches.group(points, how.batch)]
+        jobs += [(c, group) for group in batches.group(points, size)]
+    # longest first (LPT): the workers finish together instead of one long batch running alone at the end
+    jobs.sort(key=lambda j: -len(j[1]) * j[0].scenario.run.duration)
     rows: dict[int, dict[int, dict]] = {id(c): {} for c in checks}
     pool, close = batches.local_pool(how.workers)
     done, aborted = 0, True
