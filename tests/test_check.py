@@ -23,8 +23,8 @@ def test_junit_has_a_testcase_per_scenario_and_gate(cli, tmp_path):
         (suite,) = [s for s in root.iter("testsuite") if s.get("name") == f"hylos-sim.{name}"]
         cases = suite.findall("testcase")
         assert len(cases) == n_gates + 1 and int(suite.get("tests")) == len(cases)  # + its runs
-        assert {c.get("name") for c in cases} >= {"progress_ratio every seed >= 0.95", "roll_error_p99_deg median <= "
-                                                   f"{sc.bounds.seeds.median['roll_error_p99_deg']:g}"}
+        metric, limit = next(iter(sc.bounds.seeds.median.items()))
+        assert {c.get("name") for c in cases} >= {"progress_ratio every seed >= 0.95", f"{metric} median <= {limit:g}"}
         assert len(data["scenarios"][name]["gates"]) == n_gates and data["scenarios"][name]["seeds"] == [0, 1]
         # the table printed names every gate with its statistic and result
         assert sum(1 for line in out.splitlines() if line.startswith(name + " ") and " pass " in line) == n_gates
