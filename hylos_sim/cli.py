@@ -90,7 +90,7 @@ def cmd_run(args) -> int:
 
     overrides = _overrides(args.set)
     if args.from_rrd:
-        sim = Simulation(_scenario_from_recording(Path(args.from_rrd), overrides))
+        sim = Simulation(_scenario_from_recording(Path(args.from_rrd), overrides, args.trust_controller))
     elif args.scenario:
         from .data import scenario_path
 
@@ -145,8 +145,10 @@ def cmd_run(args) -> int:
     return 1 if (args.check and failures) else 0
 
 
-def _scenario_from_recording(path: Path, overrides: dict):
+def _scenario_from_recording(path: Path, overrides: dict, trusted: bool = False):
+    """The scenario a recording carries; a controller that is not built in only when ``trusted``."""
     from .config import apply_overrides
+    from .control.loading import PAPER_CLASS, check_trusted
     from .record.readback import RecordingReader
     from .scenario import scenario_from_dict
 
@@ -154,6 +156,8 @@ def _scenario_from_recording(path: Path, overrides: dict):
         data = rec.scenario
     if overrides:
         data = apply_overrides(data, overrides, f"{path} (--set)")
+    ctl = data.get("controller") if isinstance(data, dict) else None
+    check_trusted(ctl.get("class", PAPER_CLASS) if isinstance(ctl, dict) else PAPER_CLASS, str(path), trusted)
     return scenario_from_dict(data, str(path))
 
 
@@ -182,6 +186,8 @@ def cmd_inspect(args) -> int:
         check_output(args.video, "--video")
     _check_distinct([("--json", args.json), ("--plot", args.plot), ("--video", args.video)],
                     [("the recording", args.recording), ("--compare", args.compare)])
+    # --video runs the recorded scenario again: its controller is refused now, not after the summary
+    replay = _scenario_from_recording(Path(args.recording), {}, args.trust_controller) if args.video else None
     with RecordingReader(args.recording) as rec:
         info = summary(rec)
         out = inspect_report(info, rec.scenario)
@@ -215,7 +221,7 @@ def cmd_inspect(args) -> int:
         from .sim.run import run_scenario
         from .sim.simulation import Simulation
 
-        filmed = run_scenario(Simulation(_scenario_from_recording(Path(args.recording), {})), video=args.video)
+        filmed = run_scenario(Simulation(replay), video=args.video)
         print(f"video: {filmed.video} (the recorded scenario run again{', ' + filmed.status if filmed.error else ''})")
     if args.json:
         from .report import finite_or_none
@@ -361,6 +367,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+TRUST = "--trust-controller"  # control.loading.TRUST_FLAG (not imported here: --help stays light)
+TRUST_HELP = ("--from-rrd / --video: build the recording's controller even if it is not built in "
+              "(importing its module runs its code: only for recordings you trust)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hylos-sim", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=_version_line())
@@ -377,6 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa)")
     run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON (docs/json.md)")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
+    run.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     run.add_argument("--quiet", action="store_true", help="no banner and no progress lines on stderr (the results still go to stdout)")
     run.set_defaults(func=cmd_run)
     ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
@@ -385,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--json", metavar="PATH", help="write the summary as JSON, in the shape of `run --json` (docs/json.md)")
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
     ins.add_argument("--video", metavar="OUT.mp4", help="film the recorded run (its scenario is run again, the same run bit for bit)")
+    ins.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     ins.set_defaults(func=cmd_inspect)
     sw = sub.add_parser("sweep", help="run a parameter sweep in lock-step batches (local processes, or Dask with --address); one results table")
     sw.add_argument("sweep", help="sweep TOML file, or a shipped sweep's name (see `hylos-sim list`)")

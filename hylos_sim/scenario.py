@@ -105,6 +105,9 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
         return data
     if not isinstance(name, str):
         raise ConfigError(source, "terrain.name", f"must be a string (got {name!r})")
+    if Path(name).is_absolute() or ".." in Path(name).parts or "\\" in name:  # a name, looked up in known folders only
+        raise ConfigError(source, "terrain.name", f"must name a terrain beside the scenario or in {TERRAIN_DIR}, "
+                          f"without an absolute path or '..' (got {name!r}); a heightmap anywhere: terrain.file")
     candidates = [base_dir / name, TERRAIN_DIR / f"{name}.toml", TERRAIN_DIR / name]
     path = next((p for p in candidates if p.is_file()), None)
     if path is None:

@@ -44,7 +44,7 @@ def test_the_cli_runs_it_records_it_and_replays_it(tmp_path):
     # replayed from the recording alone, in another folder: the same controller, the same metrics
     other = tmp_path / "elsewhere"
     other.mkdir()
-    r = cli("run", "--from-rrd", tmp_path / "a.rrd", "--no-rrd", "--json", "b.json", "--quiet", cwd=other)
+    r = cli("run", "--from-rrd", tmp_path / "a.rrd", "--no-rrd", "--json", "b.json", "--quiet", "--trust-controller", cwd=other)
     assert r.returncode == 0, r.stderr
     again = json.loads((other / "b.json").read_text())
     assert again["controller"] == "level_hold:LevelHold" and again["metrics"] == first["metrics"]

@@ -2,9 +2,12 @@
 
 ``controller.class = "package.module:Name"`` names the controller; the module is imported by
 name, from the Python path and then the scenario's own folder (``controller.search_path``
-overrides that folder). Nothing is executed from a file path. The default is the paper's
-controller, whose keys sit in ``[controller]`` itself; any other controller gets the
-``[controller.options]`` table.
+overrides that folder). Importing a module runs its code: a controller named by a scenario is
+code the scenario runs, so a scenario is trusted as a script is. A *received* recording is not:
+``run --from-rrd`` and ``inspect --video`` build only the built-in controllers
+(:data:`BUILTIN_CONTROLLERS`) unless ``--trust-controller`` is given (:func:`check_trusted`), and
+search no recorded folder then. The default is the paper's controller, whose keys sit in
+``[controller]`` itself; any other controller gets the ``[controller.options]`` table.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from .paper import PaperConfig, PaperController, paper_options
 from .ports import ControllerContext
 
 PAPER_CLASS = "hylos_sim.control.paper:PaperController"
+BUILTIN_CONTROLLERS = frozenset({PAPER_CLASS})  # the controllers a received recording may name without --trust-controller
+TRUST_FLAG = "--trust-controller"
 _NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
 
@@ -54,6 +59,14 @@ class ControllerConfig(PaperConfig):
 def class_name(cls: type) -> str:
     """The import name ``package.module:Name`` of a class."""
     return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def check_trusted(name: str, source: str, trusted: bool) -> None:
+    """Refuse a controller a received file names (a recording) unless it is built in or ``trusted``:
+    building it imports its module, which runs its code (issue 23)."""
+    if not trusted and name not in BUILTIN_CONTROLLERS:
+        raise ConfigError(source, "controller.class", f"{name!r} is not a built-in controller: replaying it would import "
+                          f"and run its code; give {TRUST_FLAG} if you trust this recording")
 
 
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
