@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from hylos_sim.control.paper import PaperController
 from hylos_sim.scenario import SCENARIO_DIR
 from test_faults import _restore_signals, assert_fault, run_main, snapshot, write_controller  # noqa: F401 (a fixture)
 
@@ -107,3 +108,93 @@ def test_a_terrain_name_resolves_inside_the_known_folders(tmp_path, capsys, monk
     before = snapshot(tmp_path)
     code, _, err = run_main(capsys, monkeypatch, work, "run", "s.toml", "--no-rrd", *SHORT, "--set", f'terrain.name="{name}"')
     assert_fault(code, err, 2, before, tmp_path, "terrain.name", "'..'")
+
+
+# --- item 6: the controller sandbox ----------------------------------------------------------------
+
+BROKEN_STR = ("class E(Exception):\n    def __str__(self):\n        raise RuntimeError('no message')\n")
+SANDBOX = {  # case: (the body run in step() from tick 3 on, words of the error line)
+    "GeneratorExit": ("raise GeneratorExit", ["the controller raised GeneratorExit"]),
+    "a BaseException of its own": ("class Stop(BaseException):\n    pass\nraise Stop('x')", ["the controller raised Stop: x"]),
+    "an exception whose __str__ raises": (BROKEN_STR + "raise E()", ["the controller raised E", "could not be read"]),
+    "infinite targets": ("return np.full((4, 4), np.inf)", ["not finite", "inf"]),
+    "NaN targets": ("return np.full((4, 4), np.nan)", ["not finite", "nan"]),
+    "one infinite wheel speed": ("t = self.inner.step(m)\nt = np.array(getattr(t, 'targets', t))\nt[2, 3] = -np.inf\nreturn t",
+                                 ["not finite", "-inf"]),
+}
+
+
+@pytest.mark.parametrize("case", SANDBOX)
+def test_a_failing_controller_stops_the_run_with_exit_3_and_the_metrics_kept(tmp_path, capsys, monkeypatch, case):
+    import json
+
+    from test_faults import error_line, faulty_scenario
+
+    body, words = SANDBOX[case]
+    sc = faulty_scenario(tmp_path, "if k >= 3:\n" + "".join(f"    {ln}\n" for ln in body.splitlines()))
+    monkeypatch.delitem(sys.modules, "faulty", raising=False)
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    code, out, err = run_main(capsys, monkeypatch, tmp_path, "run", sc, "--no-rrd", "--quiet", "--json", "out.json")
+    assert code == 3, err
+    error_line(err, "simulation stopped at t = 0.300 s", *words)
+    report = json.loads((tmp_path / "out.json").read_text())
+    assert report["status"].startswith("stopped") and report["metrics"]["sim_time_s"] == pytest.approx(0.3)
+
+
+class Meddler(PaperController):
+    """The paper's controller, which then overwrites the measurement it was given."""
+
+    def step(self, m):
+        out = super().step(m)
+        m.phi = m.psi = m.x = m.theta = 0.5
+        return out
+
+
+def test_the_controller_sees_a_copy_and_its_prints_stay_out_of_json_stdout(tmp_path, capsys, monkeypatch):
+    """A controller that overwrites its measurement after using it and prints: the tick log keeps
+    what the sensors gave (the same as a run whose controller does neither), and ``--json -`` is
+    JSON alone."""
+    import json
+
+    import numpy as np
+
+    from hylos_sim.scenario import load_scenario
+    from hylos_sim.sim.simulation import Simulation
+    from test_faults import faulty_scenario
+
+    logs = []
+    for cls in (PaperController, Meddler):
+        sim = Simulation(load_scenario(FLAT, {"run.duration": 1.0}), controller=cls)
+        sim.run()
+        logs.append((sim.ticks.array("measured"), sim.ticks.array("localisation")))
+    assert not (logs[0][0] == 0.5).any()
+    np.testing.assert_array_equal(logs[1][0], logs[0][0])
+    np.testing.assert_array_equal(logs[1][1], logs[0][1])
+
+    sc = faulty_scenario(tmp_path, "print('controller says hi', k)")
+    monkeypatch.delitem(sys.modules, "faulty", raising=False)
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    code, out, err = run_main(capsys, monkeypatch, tmp_path, "run", sc, "--no-rrd", "--quiet", "--json", "-")
+    assert code == 0, err
+    assert json.loads(out)["status"] == "complete"  # stdout: the JSON, and nothing else
+    assert "controller says hi 0" in err
+
+
+def test_the_console_script_has_the_start_up_guards(tmp_path):
+    """The console script pyproject names, run as pip's wrapper runs it, with a Ctrl-C landing while
+    the CLI's modules are imported: one line and exit 130, no traceback (as ``python -m``)."""
+    import subprocess
+    import tomllib
+
+    entry = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["scripts"]["hylos-sim"]
+    module, func = entry.split(":")
+    code = ("import sys\n"
+            "class Interrupt:\n"  # a Ctrl-C inside the import of the CLI's module
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name == 'hylos_sim.cli':\n"
+            "            raise KeyboardInterrupt\n"
+            "sys.meta_path.insert(0, Interrupt())\n"
+            f"from {module} import {func}\n"
+            f"sys.exit({func}())\n")
+    r = subprocess.run([sys.executable, "-c", code, "list"], capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert r.returncode == 130 and "Traceback" not in r.stderr and r.stderr.strip() == "hylos-sim: interrupted", r.stderr

@@ -89,9 +89,9 @@ def test_tipover_stops_the_run_and_keeps_what_was_logged():
     assert "no samples" in str(fail)
 
 
-def test_a_diverging_command_stops_the_run_with_mujocos_warning(tmp_path, monkeypatch):
-    """A NaN target makes MuJoCo warn (and zero it): the run stops after that tick, the logs before it kept
-    (the diverging tick's samples are not: MuJoCo may have reset its state)."""
+def test_a_nan_command_stops_the_run_as_the_controllers_fault(tmp_path, monkeypatch):
+    """A NaN target is refused at the tick it is returned (issue 23: it used to reach MuJoCo, which
+    warned after the tick): the run stops at that tick's start, the logs before it kept."""
     monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working folder
     sim = Simulation.from_file(FLAT, {"run.duration": 2.0})
     step = sim.controller.step
@@ -104,8 +104,8 @@ def test_a_diverging_command_stops_the_run_with_mujocos_warning(tmp_path, monkey
 
     sim.controller.step = broken
     result = sim.run()
-    assert isinstance(result.error, SimulationError) and "instability" in str(result.error)
-    assert result.error.time == pytest.approx(0.6, abs=1e-9) and len(sim.ticks) == 6
+    assert isinstance(result.error, SimulationError) and "not finite (nan)" in str(result.error)
+    assert result.error.time == pytest.approx(0.5, abs=1e-9) and len(sim.ticks) == 5
     assert sim.truth.n == 50 and np.isfinite(result.metrics["distance_m"])
 
 

@@ -61,6 +61,19 @@ def class_name(cls: type) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
+def describe(exc: BaseException) -> str:
+    """``Type: message`` of an exception the user's code raised, in one line, even when its
+    ``__str__`` raises or returns something that is not a string."""
+    try:
+        text = str(exc)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as inner:
+        text = f"(its message could not be read: {type(inner).__name__})"
+    text = " ".join(text.split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def check_trusted(name: str, source: str, trusted: bool) -> None:
     """Refuse a controller a received file names (a recording) unless it is built in or ``trusted``:
     building it imports its module, which runs its code (issue 23)."""
@@ -83,8 +96,10 @@ def load_controller_class(name: str, source: str = "", search_dir: str | Path | 
         sys.path.append(str(search_dir))
     try:
         obj: Any = importlib.import_module(module_name)
-    except (Exception, SystemExit) as exc:  # the user's module failed to import (or exited): say why, in one line
-        raise ConfigError(source, key, f"cannot import module {module_name!r}: {type(exc).__name__}: {exc}") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # the user's module failed to import (or exited): say why, in one line
+        raise ConfigError(source, key, f"cannot import module {module_name!r}: {describe(exc)}") from None
     for part in attr.split("."):
         obj = getattr(obj, part, None)
         if obj is None:
@@ -107,5 +122,7 @@ def build_controller(cfg: ControllerConfig, context_args: dict, source: str = ""
         return cls(context)
     except ConfigError:
         raise
-    except (Exception, SystemExit) as exc:  # a sys.exit() in the user's __init__ is an error, not an exit
-        raise ConfigError(source, "controller", f"{cfg.cls} could not be built: {type(exc).__name__}: {exc}") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # a sys.exit() in the user's __init__ is an error, not an exit
+        raise ConfigError(source, "controller", f"{cfg.cls} could not be built: {describe(exc)}") from None

@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import sys
 import traceback
 import time as _time
 from dataclasses import dataclass
@@ -22,8 +23,8 @@ import mujoco
 import numpy as np
 
 from ..config import to_dict
-from ..control.loading import build_controller, class_name
-from ..control.ports import ControllerOutputError, as_output
+from ..control.loading import build_controller, class_name, describe
+from ..control.ports import ControllerOutputError, NonFiniteTargets, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
 from ..plant.sampling import SENSORS_OFF, ProbeReader, tick_segments
@@ -279,7 +280,7 @@ class Simulation:
         out = self._control(meas, start)
         try:
             self.ticks.append(meas, out)
-        except ValueError as exc:  # diagnostics the tick log cannot keep: the controller's output is at fault
+        except (ValueError, TypeError) as exc:  # diagnostics the tick log cannot keep: the controller's output is at fault
             raise ControllerError(str(exc), start) from None
         self.targets = out.targets.ravel()
         return True
@@ -303,15 +304,33 @@ class Simulation:
         return True
 
     def _control(self, meas, t: float):
-        """The controller's output for this tick; a controller that raises stops the run."""
+        """The controller's output for this tick; a controller that raises stops the run.
+
+        The controller is handed a copy of the measurement (its arrays are new each tick: a shallow
+        copy), so what the tick log keeps is what the sensors gave, whatever the controller does to
+        its own. Its standard output goes to standard error while it runs (``--json -`` holds the
+        JSON alone). Anything it raises but Ctrl-C (a BaseException such as GeneratorExit or
+        SystemExit, an exception whose message cannot be read) stops the run as a ControllerError.
+        """
+        stdout = sys.stdout
+        sys.stdout = sys.stderr
         try:
-            return as_output(self.controller.step(meas), self._controller_name)
+            return as_output(self.controller.step(copy.copy(meas)), self._controller_name)
+        except NonFiniteTargets as exc:
+            d = self.data
+            if np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all():
+                raise ControllerError(str(exc), t) from None
+            return exc.output  # the state is not finite (the plant's fault): MuJoCo's warning stops the tick
         except ControllerOutputError as exc:
             raise ControllerError(str(exc), t) from None
-        except (Exception, SystemExit) as exc:  # sys.exit() in step() stops the run as a raise does
-            where = traceback.extract_tb(exc.__traceback__)[-1]
-            raise ControllerError(f"the controller raised {type(exc).__name__}: {exc} "
-                                  f"({Path(where.filename).name}:{where.lineno})", t) from exc
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # sys.exit() in step() stops the run as a raise does
+            tb = traceback.extract_tb(exc.__traceback__)
+            where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+            raise ControllerError(f"the controller raised {describe(exc)}{where}", t) from exc
+        finally:
+            sys.stdout = stdout
 
     def flush_ticks(self) -> None:
         """Write the tick log's waiting rows; diagnostics it cannot keep stop the run as a ControllerError."""
