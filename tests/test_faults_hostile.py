@@ -172,12 +172,14 @@ def test_the_controller_sees_a_copy_and_its_prints_stay_out_of_json_stdout(tmp_p
     np.testing.assert_array_equal(logs[1][1], logs[0][1])
 
     sc = faulty_scenario(tmp_path, "print('controller says hi', k)")
+    text = (tmp_path / "faulty.py").read_text().replace("        self.k = 0\n", "        self.k = 0\n        print('built')\n")
+    (tmp_path / "faulty.py").write_text("print('imported')\n" + text)
     monkeypatch.delitem(sys.modules, "faulty", raising=False)
     monkeypatch.setattr(sys, "path", list(sys.path))
     code, out, err = run_main(capsys, monkeypatch, tmp_path, "run", sc, "--no-rrd", "--quiet", "--json", "-")
     assert code == 0, err
     assert json.loads(out)["status"] == "complete"  # stdout: the JSON, and nothing else
-    assert "controller says hi 0" in err
+    assert "imported" in err and "built" in err and "controller says hi 0" in err
 
 
 def test_the_console_script_has_the_start_up_guards(tmp_path):

@@ -12,6 +12,7 @@ search no recorded folder then. The default is the paper's controller, whose key
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import re
 import sys
@@ -95,7 +96,8 @@ def load_controller_class(name: str, source: str = "", search_dir: str | Path | 
     if search_dir is not None and str(search_dir) not in sys.path:
         sys.path.append(str(search_dir))
     try:
-        obj: Any = importlib.import_module(module_name)
+        with contextlib.redirect_stdout(sys.stderr):  # what its import prints is not the command's output (--json -)
+            obj: Any = importlib.import_module(module_name)
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # the user's module failed to import (or exited): say why, in one line
@@ -119,7 +121,8 @@ def build_controller(cfg: ControllerConfig, context_args: dict, source: str = ""
         cls = load_controller_class(cfg.cls, source, cfg.search_path or base_dir)
     context = ControllerContext(options=cfg.context_options(cls, source), **context_args)
     try:
-        return cls(context)
+        with contextlib.redirect_stdout(sys.stderr):  # as its step() (Simulation._control)
+            return cls(context)
     except ConfigError:
         raise
     except KeyboardInterrupt:
