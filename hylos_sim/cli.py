@@ -107,11 +107,11 @@ def cmd_run(args) -> int:
     if rrd is not None:
         check_output(rrd, "--rrd")
     if args.json:
-        check_output(args.json, "--json")
+        check_output(args.json, "--json", streams=True)
     if args.video:
-        check_output(args.video, "--video")
+        check_output(args.video, "--video", devices=False)
     _check_distinct([("--rrd", rrd), ("--json", args.json), ("--video", args.video)],
-                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd)])
+                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd), *_scenario_inputs(sc)])
     _check_viewer(args)
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
     controller = "" if sc.controller.is_paper else f", controller {sc.controller.cls}"
@@ -177,17 +177,18 @@ def cmd_inspect(args) -> int:
     from .report import inspect_report, scenario_differences
 
     if args.json:
-        check_output(args.json, "--json")
+        check_output(args.json, "--json", streams=True)
     if args.plot:
         check_output(args.plot, "--plot")
         if Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
             raise HylosError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg (got {Path(args.plot).suffix or 'no suffix'!r})")
     if args.video:
-        check_output(args.video, "--video")
-    _check_distinct([("--json", args.json), ("--plot", args.plot), ("--video", args.video)],
-                    [("the recording", args.recording), ("--compare", args.compare)])
+        check_output(args.video, "--video", devices=False)
     # --video runs the recorded scenario again: its controller is refused now, not after the summary
     replay = _scenario_from_recording(Path(args.recording), {}, args.trust_controller) if args.video else None
+    _check_distinct([("--json", args.json), ("--plot", args.plot), ("--video", args.video)],
+                    [("the recording", args.recording), ("--compare", args.compare),
+                     *(_scenario_inputs(replay) if replay is not None else [])])
     with RecordingReader(args.recording) as rec:
         info = summary(rec)
         out = inspect_report(info, rec.scenario)
@@ -272,6 +273,11 @@ def cmd_sweep(args) -> int:
     check_output(out / "results.parquet", "--out")
     if args.csv:
         check_output(out / "results.csv", "--csv")
+    from .scenario import load_scenario
+
+    _check_distinct([("--plot", args.plot), ("--out", out / "runs.jsonl"), ("--out", out / "results.parquet"),
+                     ("--csv", out / "results.csv" if args.csv else None)],
+                    [("the sweep", spec.source), ("its scenario", spec.scenario), *_scenario_inputs(load_scenario(spec.scenario, spec.fixed))])
     if args.rrd and (out / "rrd").exists() and not (out / "rrd").is_dir():
         raise HylosError(f"--rrd: {out / 'rrd'} is a file, not a folder for the recordings")
     if args.fresh and (out / "runs.jsonl").exists():
@@ -486,6 +492,21 @@ def _check_distinct(outputs: list[tuple[str, Any]], inputs: list[tuple[str, Any]
             input_ = other in dict(inputs)
             raise HylosError(f"{flag} {path}: the same file as {other}" + ("; it would be overwritten" if input_ else ""))
         seen[key] = flag
+
+
+def _scenario_inputs(sc) -> list[tuple[str, Any]]:
+    """The files a scenario reads (for :func:`_check_distinct`): its terrain definition, heightmap and
+    controller module (the scenario file itself is the caller's)."""
+    from .scenario import terrain_definition
+    from .world.terrain_kinds import heightmap_path
+
+    named = getattr(sc.terrain, "name", "")
+    found = [("the scenario's terrain definition", terrain_definition(named, sc.base_dir) if named else None),
+             ("the scenario's heightmap", heightmap_path(sc.terrain, sc.base_dir))]
+    if not sc.controller.is_paper:
+        module = sys.modules.get(sc.controller.cls.split(":")[0])  # imported by the loader already
+        found.append(("the scenario's controller module", getattr(module, "__file__", None)))
+    return found
 
 
 def _refuse_empty(args) -> None:

@@ -4,9 +4,12 @@
   directory, a path below a file, a missing or unwritable folder.
 * :func:`atomic_path` writes a regular file through a unique temporary file beside it, moved over
   the target only when the block succeeds and removed on every failure (and on Ctrl-C). A symlink
-  is written through (its target is replaced, the link stays); a device node or a FIFO
-  (``/dev/stdout``, ``/dev/null``) is written into directly. Two writers of one file never share
-  a temporary file: the last to finish wins, and the file is always one of theirs, whole.
+  is written through (its target is replaced, the link stays); a device node (``/dev/null``) is
+  written into directly, never replaced. Two writers of one file never share a temporary file:
+  the last to finish wins, and the file is always one of theirs, whole.
+* Standard output (``-``) and FIFOs are for text written in one go (``--json``): a FIFO is
+  opened without waiting, so one that no process reads is an error, not a hang
+  (:func:`open_fifo`). Other outputs refuse both, and sockets are refused everywhere.
 """
 
 from __future__ import annotations
@@ -31,13 +34,71 @@ class OutputError(HylosError):
         super().__init__(f"{what} {path}: {message}")
 
 
-def _special(path: Path) -> bool:
-    """An existing target that is not a regular file (device node, FIFO, socket): written into directly."""
+def special_kind(path: str | Path) -> str | None:
+    """What an existing output that is not a regular file or a folder is: ``"device"`` (a character
+    or block device such as ``/dev/null``), ``"FIFO"`` (a named or anonymous pipe), ``"socket"``;
+    None for a regular file, a folder or nothing. The path is stat'ed as given (symlinks followed
+    by the system: ``/dev/stdout`` on a pipe is a FIFO)."""
     try:
         mode = os.stat(path).st_mode
     except OSError:
-        return False
-    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
+        return None
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "device"
+    return "FIFO" if stat.S_ISFIFO(mode) else "socket"
+
+
+def _special(path: Path) -> bool:
+    """An existing target that is not a regular file (device node, FIFO, socket): never replaced."""
+    return special_kind(path) is not None
+
+
+_HELD_FIFOS: dict[str, int] = {}  # FIFO -> the write end check_output opened (and keeps open for the write)
+
+
+def _fifo_key(path: str | Path) -> str:
+    st = os.stat(path)
+    return f"{st.st_dev}:{st.st_ino}"
+
+
+def _fifo_fd(path: str | Path, what: str) -> int:
+    """The write end of a FIFO, opened without waiting for a reader (blocking again once open): no
+    reader is a one-line OutputError (a plain open would block until one came, deaf to Ctrl-C)."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:
+            raise OutputError(what, path, "is a FIFO that no process reads: start its reader first") from None
+        raise OutputError(what, path, _explain(exc)) from None
+    os.set_blocking(fd, True)
+    return fd
+
+
+def open_fifo(path: str | Path, what: str):
+    """The write end of a FIFO as a binary file: the one :func:`check_output` opened and kept (so that
+    its reader saw no end of file meanwhile), else one opened now (:func:`_fifo_fd`)."""
+    fd = _HELD_FIFOS.pop(_fifo_key(path), None)
+    return os.fdopen(_fifo_fd(path, what) if fd is None else fd, "wb")
+
+
+def _check_special(raw: Path, kind: str, what: str, streams: bool, devices: bool) -> None:
+    """An output that is a device, FIFO or socket: written into where that makes sense, else refused."""
+    if kind == "socket":
+        raise OutputError(what, raw, "is a socket: outputs are written to files")
+    if kind == "FIFO":
+        if not streams:
+            raise OutputError(what, raw, "is a FIFO: this output is written to a file (a recording, a video, a table)")
+        key = _fifo_key(raw)
+        if key not in _HELD_FIFOS:  # its reader is there now; held open, it sees no end of file before the write
+            _HELD_FIFOS[key] = _fifo_fd(raw, what)
+        return
+    if not devices:
+        raise OutputError(what, raw, "is a device, not a file: a video is written to a regular file (its "
+                          "index is written at the end); nothing is written to the device")
+    if not os.access(raw, os.W_OK):
+        raise OutputError(what, raw, "is not writable")
 
 
 def real_target(target: str | Path) -> Path:
@@ -45,23 +106,30 @@ def real_target(target: str | Path) -> Path:
     return Path(os.path.realpath(target))
 
 
-def check_output(target: str | Path, what: str = "output", *, create_parent: bool = False) -> Path:
+def check_output(target: str | Path, what: str = "output", *, create_parent: bool = False,
+                 streams: bool = False, devices: bool = True) -> Path:
     """Refuse ``target`` now if it cannot be written later; returns the path a write lands in.
 
     ``create_parent``: make the missing folders (for outputs inside a folder the tool owns).
+    ``streams``: the output may be standard output (``-``) or a FIFO that a process reads (text
+    written in one go: ``--json``); otherwise both are refused. ``devices``: a device such as
+    ``/dev/null`` is written into (otherwise refused: a video). A device, FIFO or socket is never
+    replaced.
     """
     if str(target) == "":
         raise OutputError(what, "''", "is empty")
     raw = Path(target)
     if str(target) == STDOUT:
+        if not streams:
+            raise OutputError(what, "-", "standard output ('-') takes only --json: give a file name")
+        return raw
+    kind = special_kind(raw)
+    if kind is not None:
+        _check_special(raw, kind, what, streams, devices)
         return raw
     path = real_target(raw)
     if path.is_dir():
         raise OutputError(what, raw, "is a directory")
-    if _special(path):
-        if not os.access(path, os.W_OK):
-            raise OutputError(what, raw, "is not writable")
-        return path
     parent = path.parent
     # walk up to the first part that exists: it must be a folder
     probe = parent
@@ -110,10 +178,10 @@ def atomic_path(target: str | Path, what: str = "output") -> Iterator[Path]:
     An OSError (disk full, permissions) becomes a one-line :class:`OutputError`.
     """
     raw = Path(target)
-    path = real_target(raw)
-    if _special(path):
-        yield path
+    if _special(raw):  # a device (checked by check_output): written into, never replaced
+        yield raw
         return
+    path = real_target(raw)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = unique_temp(path)
@@ -152,6 +220,10 @@ def write_text(target: str | Path, text: str, what: str = "output") -> None:
     if str(target) == STDOUT:
         sys.stdout.write(text)
         sys.stdout.flush()
+        return
+    if special_kind(target) == "FIFO":  # a reader is waited for by nobody: none, and it is an error
+        with open_fifo(target, what) as fh:
+            fh.write(text.encode())
         return
     with atomic_path(target, what) as tmp:
         with open(tmp, "w") as fh:

@@ -98,6 +98,12 @@ SECTIONS = {"run": RunConfig, "start": StartConfig, "controller": ControllerConf
             "sensors": SensorsConfig, "plant": PlantConfig, "bounds": BoundsConfig, "recording": RecordingConfig}
 
 
+def terrain_definition(name: str, base_dir: Path) -> Path | None:
+    """The file a ``terrain.name`` names: beside the scenario, or in terrains/ (None: no such file)."""
+    candidates = [base_dir / name, TERRAIN_DIR / f"{name}.toml", TERRAIN_DIR / name]
+    return next((p for p in candidates if p.is_file()), None)
+
+
 def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
     """Merge a named terrain definition (``terrain.name``) under the scenario's own keys."""
     name = data.get("name")
@@ -108,8 +114,7 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
     if Path(name).is_absolute() or ".." in Path(name).parts or "\\" in name:  # a name, looked up in known folders only
         raise ConfigError(source, "terrain.name", f"must name a terrain beside the scenario or in {TERRAIN_DIR}, "
                           f"without an absolute path or '..' (got {name!r}); a heightmap anywhere: terrain.file")
-    candidates = [base_dir / name, TERRAIN_DIR / f"{name}.toml", TERRAIN_DIR / name]
-    path = next((p for p in candidates if p.is_file()), None)
+    path = terrain_definition(name, base_dir)
     if path is None:
         raise ConfigError(source, "terrain.name", f"no terrain definition {name!r} in {TERRAIN_DIR}")
     named = read_toml(path)

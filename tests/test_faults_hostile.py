@@ -200,3 +200,90 @@ def test_the_console_script_has_the_start_up_guards(tmp_path):
             f"sys.exit({func}())\n")
     r = subprocess.run([sys.executable, "-c", code, "list"], capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert r.returncode == 130 and "Traceback" not in r.stderr and r.stderr.strip() == "hylos-sim: interrupted", r.stderr
+
+
+# --- item 1: one safe-output path ------------------------------------------------------------------
+
+@pytest.fixture
+def inputs(tmp_path, monkeypatch):
+    """A scenario in ``work`` that reads a terrain definition, a heightmap and a controller module
+    lying beside it (hm.toml -> hm.npy, ctl.py)."""
+    import shutil
+
+    work = tmp_path / "work"
+    work.mkdir()
+    shutil.copy(SCENARIO_DIR.parent / "terrains" / "hill.npy", work / "hm.npy")
+    (work / "hm.toml").write_text('kind = "heightmap"\nfile = "hm.npy"\nsize = [12.0, 6.0]\n')
+    write_controller(work, "pass", module="ctl")
+    (work / "s.toml").write_text(FLAT.read_text().replace('name = "flat"', 'name = "hm.toml"')
+                                 + '\n[controller]\nclass = "ctl:Faulty"\n')
+    monkeypatch.delitem(sys.modules, "ctl", raising=False)
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    return work
+
+
+def _device(folder: Path) -> str:
+    import os
+
+    try:
+        os.mknod(folder / "mynull", 0o666 | __import__("stat").S_IFCHR, os.makedev(1, 3))  # /dev/null's numbers
+    except PermissionError:
+        pytest.skip("making a device node needs root")
+    return "mynull"
+
+
+OUTPUTS = {  # case: (the options, words of the error line); "{dev}": a device node made in the folder
+    "--video onto a device": (["--no-rrd", "--video", "{dev}"], ["--video mynull", "is a device"]),
+    "--video - ": (["--no-rrd", "--video", "-"], ["--video -", "takes only --json"]),
+    "--rrd -": (["--rrd", "-"], ["--rrd -", "takes only --json"]),
+    "--rrd onto a FIFO": (["--rrd", "{fifo}"], ["--rrd ff", "is a FIFO"]),
+    "--video onto a FIFO": (["--no-rrd", "--video", "{fifo}"], ["--video ff", "is a FIFO"]),
+    "--json onto a FIFO without a reader": (["--no-rrd", "--json", "{fifo}"], ["--json ff", "no process reads"]),
+    "--json onto the heightmap": (["--no-rrd", "--json", "hm.npy"], ["--json hm.npy", "the scenario's heightmap"]),
+    "--json onto the terrain definition": (["--no-rrd", "--json", "hm.toml"], ["--json hm.toml", "terrain definition"]),
+    "--rrd onto the controller's module": (["--rrd", "ctl.py"], ["--rrd ctl.py", "controller module"]),
+    "--video onto the scenario": (["--no-rrd", "--video", "s.toml"], ["--video s.toml", "the same file as the scenario"]),
+}
+
+
+@pytest.mark.parametrize("case", OUTPUTS)
+def test_an_output_that_would_replace_a_special_file_or_an_input_is_refused_before_the_run(inputs, capsys, monkeypatch, case):
+    import os
+    import subprocess
+
+    extra, words = OUTPUTS[case]
+    if "{fifo}" in extra:
+        os.mkfifo(inputs / "ff")
+    dev = _device(inputs) if "{dev}" in extra else ""
+    extra = [a.format(fifo="ff", dev=dev) for a in extra]
+    before = snapshot(inputs)
+    if "{fifo}" in OUTPUTS[case][0]:  # a FIFO: in a child, so that the old code's hang is a failure, not a hung suite
+        r = subprocess.run([sys.executable, "-m", "hylos_sim", "run", "s.toml", *SHORT, *extra], cwd=inputs,
+                           capture_output=True, text=True, timeout=60)
+        code, out, err = r.returncode, r.stdout, r.stderr
+    else:
+        code, out, err = run_main(capsys, monkeypatch, inputs, "run", "s.toml", *SHORT, *extra)
+    assert_fault(code, err, 2, before, inputs, *words)
+    assert out == ""  # refused before the run
+    assert not (inputs / "-").exists() and (not dev or not (inputs / dev).is_file())
+
+
+def test_json_onto_a_fifo_with_a_reader_and_onto_a_device(inputs, capsys, monkeypatch):
+    """Where a stream makes sense it is written into: --json onto a FIFO that a process reads (it
+    sees no end of file before the JSON), and onto a device."""
+    import json
+    import os
+
+    os.mkfifo(inputs / "ff")
+    reader = os.open(inputs / "ff", os.O_RDONLY | os.O_NONBLOCK)  # the reader is there before the run
+    try:
+        code, _, err = run_main(capsys, monkeypatch, inputs, "run", "s.toml", *SHORT, "--no-rrd", "--json", "ff")
+        assert code == 0, err
+        os.set_blocking(reader, True)
+        data = b"".join(iter(lambda: os.read(reader, 1 << 16), b""))
+    finally:
+        os.close(reader)
+    assert json.loads(data)["status"] == "complete"
+    dev = _device(inputs)
+    code, _, err = run_main(capsys, monkeypatch, inputs, "run", "s.toml", *SHORT, "--no-rrd", "--json", dev)
+    assert code == 0 and not (inputs / dev).is_file(), err

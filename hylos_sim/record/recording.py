@@ -6,7 +6,7 @@ The recording carries the scenario as run (TOML, overrides applied, self-contain
 writes a unique temporary file beside ``path`` (``.<name>.<random>.tmp.rrd``), moved over ``path``
 by :meth:`Recorder.close` (removed by :meth:`Recorder.abort`), so an existing recording is never
 left half-written and two runs writing one recording cannot mix. A symlink is written through; a
-device node or FIFO is written into directly. Streams to a viewer are flushed with a timeout
+device node is written into directly; a FIFO or a socket is refused. Streams to a viewer are flushed with a timeout
 (:data:`NETWORK_FLUSH_TIMEOUT`): a viewer that does not answer costs that long, never a hang.
 What is logged is in :mod:`hylos_sim.record.telemetry`.
 """
@@ -42,15 +42,18 @@ class Recorder:
     def __init__(self, log, rrd_path: str | Path | None = None, spawn: bool = False, connect: str | None = None):
         """``log``: the run's log (``Simulation.log``), read at each :meth:`update`."""
         scenario = log.scenario
-        from ..files import _special, real_target, unique_temp
+        from ..files import real_target, special_kind, unique_temp
 
         self.path = Path(rrd_path) if rrd_path else None
         self.network = bool(spawn or connect)
         self.tmp = None
         if self.path is not None:
             target = real_target(self.path)
-            if _special(target):  # /dev/null, a FIFO: written into, nothing to move
-                self.tmp = target
+            kind = special_kind(self.path)
+            if kind not in (None, "device"):  # Rerun's sink would block on a FIFO until a reader comes
+                raise OutputError("--rrd", self.path, f"is a {kind}: a recording is written to a file or a device")
+            if kind == "device":  # /dev/null: written into, nothing to move
+                self.tmp = Path(self.path)
                 self._direct = True
             else:
                 target.parent.mkdir(parents=True, exist_ok=True)

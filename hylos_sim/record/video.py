@@ -27,7 +27,6 @@ import functools
 import os
 import subprocess
 import sys
-import tempfile
 from contextlib import contextmanager
 from fractions import Fraction
 from pathlib import Path
@@ -274,6 +273,12 @@ class VideoWriter:
         if fps <= 0:
             raise RenderError(f"fps must be positive (got {fps})")
         self.path = Path(path)
+        from ..files import OutputError, real_target, special_kind, unique_temp
+
+        kind = special_kind(self.path)
+        if kind is not None:  # a device, FIFO or socket is never replaced by an MP4 (files.check_output)
+            raise OutputError("--video", self.path, f"is a {kind}, not a file: a video is written to a regular file")
+        self._target = real_target(self.path)  # a symlink is written through, as files.atomic_path does
         self.fps = Fraction(fps).limit_denominator(1001)
         self.width, self.height = width, height
         self.model = model
@@ -282,10 +287,8 @@ class VideoWriter:
         self.frames = 0
         self._renderer = make_renderer(model, width, height)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=".tmp.mp4", dir=self.path.parent)
-        os.close(fd)
-        self._tmp = Path(tmp)
+        self._target.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = unique_temp(self._target)
         try:
             self._container = av.open(str(self._tmp), mode="w", format="mp4",
                                       container_options={"movflags": "+faststart"})
@@ -332,7 +335,7 @@ class VideoWriter:
             self._container.close()
             mode = 0o666 & ~_umask()
             os.chmod(self._tmp, mode)  # mkstemp made it private
-            os.replace(self._tmp, self.path)
+            os.replace(self._tmp, self._target)
         except BaseException:
             self._cleanup()
             raise
