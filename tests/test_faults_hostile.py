@@ -287,3 +287,60 @@ def test_json_onto_a_fifo_with_a_reader_and_onto_a_device(inputs, capsys, monkey
     dev = _device(inputs)
     code, _, err = run_main(capsys, monkeypatch, inputs, "run", "s.toml", *SHORT, "--no-rrd", "--json", dev)
     assert code == 0 and not (inputs / dev).is_file(), err
+
+
+# --- item 2: every wait on a peer is bounded and interruptible -------------------------------------
+
+@pytest.fixture
+def deaf_viewer():
+    """A local server that accepts connections and never reads them: its address."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(16)
+    held = []
+
+    def accept():
+        while True:
+            try:
+                held.append(server.accept()[0])
+            except OSError:  # closed: the test is over
+                return
+
+    threading.Thread(target=accept, daemon=True).start()
+    yield f"rerun+http://127.0.0.1:{server.getsockname()[1]}/proxy"
+    server.close()
+    for c in held:
+        c.close()
+
+
+@pytest.mark.parametrize("stop", ["run to its end", "Ctrl-C during the run", "SIGTERM during the run"])
+def test_a_viewer_that_never_reads_does_not_hold_the_run(tmp_path, deaf_viewer, stop):
+    """--connect to a peer that accepts and never reads: the run ends (Rerun's disconnect used to wait
+    forever, deaf to Ctrl-C and SIGTERM), with a valid recording file and one warning."""
+    import signal
+    import subprocess
+
+    from conftest import ctrl_c_works
+
+    duration = "1" if stop == "run to its end" else "600"
+    child = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", FLAT, "--set", f"run.duration={duration}",
+                              "--rrd", "a.rrd", "--connect", deaf_viewer], cwd=tmp_path, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_works)
+    try:
+        if stop != "run to its end":
+            for line in child.stderr:  # a progress line: the run is streaming to the viewer
+                if line.startswith("  t = "):
+                    break
+            child.send_signal(signal.SIGINT if stop.startswith("Ctrl-C") else signal.SIGTERM)
+        out, err = child.communicate(timeout=90)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert child.returncode == {"run to its end": 0, "Ctrl-C during the run": 130}.get(stop, 143), err
+    assert "Traceback" not in err and "the viewer did not take the recording" in err
+    assert "recording: a.rrd" in out and (tmp_path / "a.rrd").stat().st_size > 1000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.rrd"]  # no temporary left

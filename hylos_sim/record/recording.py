@@ -7,7 +7,8 @@ writes a unique temporary file beside ``path`` (``.<name>.<random>.tmp.rrd``), m
 by :meth:`Recorder.close` (removed by :meth:`Recorder.abort`), so an existing recording is never
 left half-written and two runs writing one recording cannot mix. A symlink is written through; a
 device node is written into directly; a FIFO or a socket is refused. Streams to a viewer are flushed with a timeout
-(:data:`NETWORK_FLUSH_TIMEOUT`): a viewer that does not answer costs that long, never a hang.
+and a disconnect bounded in time (:data:`NETWORK_FLUSH_TIMEOUT`, :data:`DISCONNECT_TIMEOUT`), cut
+short by Ctrl-C or SIGTERM: a viewer that does not answer costs that long, never a hang.
 What is logged is in :mod:`hylos_sim.record.telemetry`.
 """
 
@@ -15,6 +16,8 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
+import time
 from pathlib import Path
 
 import rerun as rr
@@ -26,7 +29,8 @@ from ..files import OutputError
 from .telemetry import Telemetry
 
 APP_ID = "hylos_sim"
-NETWORK_FLUSH_TIMEOUT = 10.0  # s: the longest a close waits for a viewer
+NETWORK_FLUSH_TIMEOUT = 10.0  # s: the longest a close waits for a viewer to take the data
+DISCONNECT_TIMEOUT = 5.0  # s: then the longest it waits for the viewer's disconnect (Rerun's has no bound)
 FILE_FLUSH_TIMEOUT = 120.0  # s: the longest a close waits for the file (a full disk never lets it finish)
 DISK_FULL_MARGIN = 1 << 20  # bytes: less free space than this after the flush, and the recording is not trusted
 
@@ -106,20 +110,20 @@ class Recorder:
         """
         from ..signals import deferred
 
-        with deferred():
+        with deferred() as signals:
             try:
                 self.telemetry.update()
                 self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.log.time!r}\n'),
                              static=True)
-                try:
-                    self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT if self.network else FILE_FLUSH_TIMEOUT)
-                except RuntimeError as exc:
-                    why = str(exc).splitlines()[0]
-                    if not self.network:  # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
-                        raise OutputError("--rrd", self.path, f"the recording could not be written ({why}); "
+                if self.network:
+                    self._close_stream(signals)
+                else:
+                    try:
+                        self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)
+                    except RuntimeError as exc:  # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
+                        raise OutputError("--rrd", self.path, f"the recording could not be written ({str(exc).splitlines()[0]}); "
                                           "the file that was there is kept") from None
-                    print(f"hylos-sim: warning: the viewer did not take the recording: {why}", file=sys.stderr)
-                self.rec.disconnect()
+                    self.rec.disconnect()
                 if self.tmp is None or self._direct:
                     return self.path if self.tmp is not None else None
                 if not self.tmp.exists() or self.tmp.stat().st_size == 0:
@@ -139,6 +143,34 @@ class Recorder:
                 return self.path
             finally:
                 self.abort()
+
+    def _close_stream(self, signals: list[int]) -> None:
+        """Flush and disconnect a stream to a viewer, waiting at most :data:`NETWORK_FLUSH_TIMEOUT` +
+        :data:`DISCONNECT_TIMEOUT`, and not at all once Ctrl-C or SIGTERM came (``signals``: those
+        :func:`.signals.deferred` held). Rerun's disconnect waits for the viewer without a bound (a
+        peer that accepts and never reads held the process forever, deaf to both): it runs on a
+        thread of its own, given up on after that; the file sink's data was flushed by then."""
+        why: list[str] = []
+
+        def close() -> None:
+            try:
+                self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT)
+            except RuntimeError as exc:
+                why.append(str(exc).splitlines()[0])
+            self.rec.disconnect()
+
+        worker = threading.Thread(target=close, name="hylos-sim viewer disconnect", daemon=True)
+        worker.start()
+        deadline = time.monotonic() + NETWORK_FLUSH_TIMEOUT + DISCONNECT_TIMEOUT
+        while worker.is_alive() and not signals and time.monotonic() < deadline:
+            worker.join(0.05)
+        if worker.is_alive():
+            rr.unregister_shutdown()  # Rerun's exit hook would wait for this stream as long again
+            why.append("interrupted" if signals else "it did not answer")
+            print(f"hylos-sim: warning: the viewer did not take the recording ({'; '.join(why)}): given up on",
+                  file=sys.stderr)
+        elif why:
+            print(f"hylos-sim: warning: the viewer did not take the recording: {why[0]}", file=sys.stderr)
 
     def abort(self) -> None:
         """Remove the temporary file (after a failure; :meth:`close` calls it last)."""
