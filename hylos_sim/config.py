@@ -10,7 +10,9 @@ from __future__ import annotations
 import contextvars
 import copy
 import dataclasses
+import datetime
 import functools
+import re
 import tomllib
 import types
 import typing
@@ -197,6 +199,19 @@ def read_toml(path: Path) -> dict:
         raise ConfigError(str(path), "", "not a text file") from None
 
 
+def check_plain(data, source: str, key: str = "") -> None:
+    """Refuse what a recording could not write back as it was read (a scenario is recorded as TOML
+    and JSON): TOML dates and times, anywhere (an option's value included). One ConfigError line."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            check_plain(v, source, f"{key}.{k}" if key else k)
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            check_plain(v, source, f"{key}[{i}]")
+    elif isinstance(data, (datetime.date, datetime.time)):  # datetime is a date
+        raise ConfigError(source, key, f"a TOML date or time ({data.isoformat()}) cannot be recorded: give it as a string")
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse ``key.path=VALUE`` with TOML value syntax; a bare word is taken as a string."""
     if "=" not in text:
@@ -253,17 +268,32 @@ def _plain(v):
     return v
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_ESCAPES = {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r", "\b": "\\b", "\f": "\\f"}
+
+
+def _toml_string(v: str) -> str:
+    """A TOML basic string: every control character escaped (TOML forbids them raw), so any text
+    comes back as it was."""
+    return '"' + "".join(_ESCAPES.get(c) or (f"\\u{ord(c):04x}" if ord(c) < 32 or ord(c) == 127 else c) for c in v) + '"'
+
+
+def _toml_key(k: str) -> str:
+    """A key as TOML reads it back: bare when it may be, quoted otherwise (``"a.b"``, ``"k = 1 #"``, ``""``)."""
+    return k if _BARE_KEY.fullmatch(k) else _toml_string(k)
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        return _toml_string(v)
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
 
 
@@ -272,11 +302,11 @@ def dumps_toml(data: dict, _table: str = "") -> str:
     scalars = {k: v for k, v in data.items() if not (isinstance(v, dict) and v)}
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and v}
     blocks = []
-    lines = [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
+    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars.items()]
     if _table and lines:
         lines.insert(0, f"[{_table}]")
     if lines:
         blocks.append("\n".join(lines))
     for k, v in tables.items():
-        blocks.append(dumps_toml(v, f"{_table}.{k}" if _table else k))
+        blocks.append(dumps_toml(v, f"{_table}.{_toml_key(k)}" if _table else _toml_key(k)))
     return "\n\n".join(b for b in blocks if b)

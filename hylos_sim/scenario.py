@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .config import apply_overrides, field, load_config, read_toml, to_dict
+from .config import apply_overrides, check_plain, field, load_config, read_toml, to_dict
 from .control.loading import ControllerConfig, load_controller_class
 from .data import SCENARIO_DIR, TERRAIN_DIR  # noqa: F401 (SCENARIO_DIR: the scenarios' folder, for callers)
 from .errors import ConfigError
@@ -131,6 +131,7 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
 def scenario_from_dict(data: dict, source: str) -> Scenario:
     if not isinstance(data, dict):
         raise ConfigError(source, "", "must be a TOML table")
+    check_plain(data, source)  # what the recording cannot write back is refused now, not after the run
     known = {f.name for f in dataclasses.fields(Scenario)} - {"source"}
     for key in data:
         if key not in known:

@@ -344,3 +344,109 @@ def test_a_viewer_that_never_reads_does_not_hold_the_run(tmp_path, deaf_viewer, 
     assert "Traceback" not in err and "the viewer did not take the recording" in err
     assert "recording: a.rrd" in out and (tmp_path / "a.rrd").stat().st_size > 1000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.rrd"]  # no temporary left
+
+
+# --- item 4: the recorded scenario round-trips exactly ---------------------------------------------
+
+EXAMPLES = Path(__file__).parents[1] / "examples"
+KEY_CHARS = "ab._ =#\"'\\[]\n\r\t\x01\x7f\u00e9\u2028-"  # what a key may hold that a bare TOML key may not
+
+
+def _text(rng, alphabet: str, longest: int = 8) -> str:
+    return "".join(rng.choice(list(alphabet)) for _ in range(int(rng.integers(0, longest + 1))))
+
+
+def _value(rng, depth: int = 0):
+    kind = int(rng.integers(0, 8 if depth < 3 else 5))
+    if kind == 0:
+        return bool(rng.integers(0, 2))
+    if kind == 1:
+        return int(rng.integers(-2**63, 2**63 - 1, dtype="int64"))
+    if kind == 2:
+        return float(rng.choice([0.0, -0.0, 1e-310, 1e308, float("inf"), -float("inf"), float("nan"), rng.normal()]))
+    if kind in (3, 4):
+        return _text(rng, KEY_CHARS + "xyz\x00\x1f", 12)
+    if kind == 5:
+        return [_value(rng, depth + 1) for _ in range(int(rng.integers(0, 4)))]
+    return _table(rng, depth + 1)
+
+
+def _table(rng, depth: int = 0) -> dict:
+    return {_text(rng, KEY_CHARS, 5): _value(rng, depth) for _ in range(int(rng.integers(0, 4)))}
+
+
+def _canonical(data) -> str:
+    import json
+
+    return json.dumps(data, sort_keys=True)  # NaN written as NaN: compared as text
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_recorded_scenario_round_trips_for_generated_scenarios(seed):
+    """Generated scenarios (descriptions and [controller.options] of any text, keys of any text,
+    nested tables and arrays, extreme numbers): dumped as a recording writes them and read back,
+    they are the scenario as run, and load as the same scenario."""
+    import tomllib
+
+    import numpy as np
+
+    from hylos_sim.config import dumps_toml
+    from hylos_sim.scenario import load_scenario, scenario_from_dict
+
+    rng = np.random.default_rng(seed)
+    for _ in range(10):
+        over = {"description": _text(rng, KEY_CHARS + "xyz\x00\x1b", 30), "controller.class": "level_hold:LevelHold",
+                "controller.search_path": str(EXAMPLES), "controller.options": _table(rng), "run.seed": int(rng.integers(0, 2**31))}
+        as_run = load_scenario(FLAT, over).as_run()
+        text = dumps_toml(as_run)
+        back = tomllib.loads(text)
+        assert _canonical(back) == _canonical(as_run), text
+        assert _canonical(scenario_from_dict(back, str(FLAT)).as_run()) == _canonical(as_run)
+
+
+def test_a_recording_replays_the_scenario_it_was_given(tmp_path, capsys, monkeypatch):
+    """The cases the review found, end to end through a recording: the replay's scenario as run is
+    the run's (it was a different scenario for {"a.b": 1} and {"k = 1 #": 2}, refused for the rest)."""
+    import json
+
+    options = {"a.b": 1, "k = 1 #": 2, "": 3, "with space": 4, "new\nline": 5, "tab\tand\x7f": [{"x.y": "\r\x01"}]}
+    sc = tmp_path / "s.toml"
+    sc.write_text(FLAT.read_text().replace("20 s straight", "a \\r, \\u0001 and \\u007f in a 20 s straight")
+                  + f'\n[controller]\nclass = "level_hold:LevelHold"\nsearch_path = "{EXAMPLES}"\n')
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    code, _, err = run_main(capsys, monkeypatch, tmp_path, "run", sc, *SHORT, "--rrd", "a.rrd", "--json", "a.json",
+                            "--set", f"controller.options={_inline(options)}")
+    assert code == 0, err
+    code, _, err = run_main(capsys, monkeypatch, tmp_path, "run", "--from-rrd", "a.rrd", "--no-rrd", "--quiet",
+                            "--trust-controller", "--json", "b.json")
+    assert code == 0, err
+    first, again = (json.loads((tmp_path / f).read_text()) for f in ("a.json", "b.json"))
+    assert first["as_run"]["controller"]["options"] == options and "\r" in first["as_run"]["description"]
+    assert again["as_run"] == first["as_run"] and again["metrics"] == first["metrics"]
+
+
+def _inline(table: dict) -> str:
+    from hylos_sim.config import _toml_value
+
+    return _toml_value(table)
+
+
+NOT_RECORDABLE = {  # case: (--set, the key the error names)
+    "a date in the options": ("controller.options.when=1979-05-27", "controller.options.when"),
+    "a local time": ("controller.options.t=07:32:00", "controller.options.t"),
+    "a datetime in an array": ("controller.options.l=[1, 1979-05-27T07:32:00Z]", "controller.options.l[1]"),
+    "a date as the description": ("description=1979-05-27", "description"),
+}
+
+
+@pytest.mark.parametrize("case", NOT_RECORDABLE)
+def test_what_a_recording_cannot_write_back_is_refused_before_the_run(tmp_path, capsys, monkeypatch, case):
+    setting, key = NOT_RECORDABLE[case]
+    sc = tmp_path / "s.toml"
+    sc.write_text(FLAT.read_text() + f'\n[controller]\nclass = "level_hold:LevelHold"\nsearch_path = "{EXAMPLES}"\n')
+    (tmp_path / "flat_line.rrd").write_bytes(b"old")
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    before = snapshot(tmp_path)
+    code, out, err = run_main(capsys, monkeypatch, tmp_path, "run", sc, *SHORT, "--json", "m.json", "--set", setting)
+    assert_fault(code, err, 2, before, tmp_path, f"s.toml: {key}:", "date or time")
+    assert out == ""
