@@ -179,9 +179,7 @@ def cmd_inspect(args) -> int:
     if args.json:
         check_output(args.json, "--json", streams=True)
     if args.plot:
-        check_output(args.plot, "--plot")
-        if Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
-            raise HylosError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg (got {Path(args.plot).suffix or 'no suffix'!r})")
+        _check_plot(args.plot)
     if args.video:
         check_output(args.video, "--video", devices=False)
     # --video runs the recorded scenario again: its controller is refused now, not after the summary
@@ -267,8 +265,8 @@ def cmd_sweep(args) -> int:
     if args.address:
         _probe(args.address, "--address", 8786)
     if args.plot:
-        check_output(args.plot, "--plot")
-    check_output(out / "runs.jsonl", "--out", create_parent=True)  # it creates the folder
+        _check_plot(args.plot)
+    check_output(out / "runs.jsonl", "--out", create_parent=True, devices=False)  # it creates the folder
     # the results' files, checked now rather than after the runs
     check_output(out / "results.parquet", "--out")
     if args.csv:
@@ -492,6 +490,15 @@ def _check_distinct(outputs: list[tuple[str, Any]], inputs: list[tuple[str, Any]
             input_ = other in dict(inputs)
             raise HylosError(f"{flag} {path}: the same file as {other}" + ("; it would be overwritten" if input_ else ""))
         seen[key] = flag
+
+
+def _check_plot(path: str) -> None:
+    """--plot: writable, and a suffix matplotlib writes (checked before the run or the sweep, not after)."""
+    from .files import check_output
+
+    check_output(path, "--plot")
+    if Path(path).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise HylosError(f"--plot {path}: the plot is written as .png, .pdf or .svg (got {Path(path).suffix or 'no suffix'!r})")
 
 
 def _scenario_inputs(sc) -> list[tuple[str, Any]]:

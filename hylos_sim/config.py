@@ -183,20 +183,49 @@ def load_config(cls, data: Any, source: str, prefix: str = ""):
     return obj
 
 
+MAX_TOML_BYTES = 4 << 20  # a scenario, terrain or sweep file larger than this is refused (read no further)
+MAX_DEPTH = 32  # tables and arrays nested deeper than this are refused (Python's recursion has a limit)
+
+
 def read_toml(path: Path) -> dict:
-    """Read a TOML file; a missing or malformed file is a ConfigError naming it."""
+    """Read a TOML file; a missing, malformed, oversized or not regular file is a ConfigError naming it."""
+    from .files import read_regular
+
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        raw = read_regular(path, MAX_TOML_BYTES)
     except FileNotFoundError:
         raise ConfigError(str(path), "", "no such file") from None
     except IsADirectoryError:
         raise ConfigError(str(path), "", "is a directory, not a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(path), "", f"not valid TOML: {exc}") from None
+    except ValueError as exc:  # a device, a FIFO, too large
+        raise ConfigError(str(path), "", f"{exc}: a TOML file is read from a regular file of at most "
+                          f"{MAX_TOML_BYTES >> 20} MiB") from None
+    try:
+        return parse_toml(raw.decode("utf-8"), str(path), "")
     except UnicodeDecodeError:
         raise ConfigError(str(path), "", "not a text file") from None
+
+
+def parse_toml(text: str, source: str, key: str) -> dict:
+    """``tomllib.loads`` with its errors, and nesting deeper than MAX_DEPTH, as one ConfigError line."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, key, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        data = None
+    if data is None or _depth(data) > MAX_DEPTH:
+        raise ConfigError(source, key, f"nested more than {MAX_DEPTH} deep (tables or arrays)")
+    return data
+
+
+def _depth(v, level: int = 0) -> int:
+    """How deep tables and arrays nest in ``v`` (stops counting past MAX_DEPTH)."""
+    if level > MAX_DEPTH or not isinstance(v, (dict, list)):
+        return level
+    items = v.values() if isinstance(v, dict) else v
+    return max((_depth(x, level + 1) for x in items), default=level + 1)
 
 
 def check_plain(data, source: str, key: str = "") -> None:
@@ -224,6 +253,10 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
+    except RecursionError:
+        value = None
+    if value is None or _depth(value) > MAX_DEPTH - key.count(".") - 1:
+        raise ConfigError("--set", key, f"nested more than {MAX_DEPTH} deep (tables or arrays)")
     return key, value
 
 

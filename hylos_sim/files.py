@@ -95,10 +95,27 @@ def _check_special(raw: Path, kind: str, what: str, streams: bool, devices: bool
             _HELD_FIFOS[key] = _fifo_fd(raw, what)
         return
     if not devices:
-        raise OutputError(what, raw, "is a device, not a file: a video is written to a regular file (its "
-                          "index is written at the end); nothing is written to the device")
+        raise OutputError(what, raw, "is a device, not a regular file, which this output needs (a video's "
+                          "index is written at its end, a sweep's log is read back); nothing is written to it")
     if not os.access(raw, os.W_OK):
         raise OutputError(what, raw, "is not writable")
+
+
+def read_regular(path: str | Path, limit: int) -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them; an OSError (no such file,
+    permissions) passes, anything else is a ValueError saying why in a few words. A FIFO is opened
+    without waiting for a writer and a device is not read (``/dev/zero`` never ends)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    with os.fdopen(fd, "rb") as fh:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(errno.EISDIR, "is a directory", str(path))
+        if not stat.S_ISREG(mode):
+            raise ValueError(f"is a {special_kind(path) or 'special file'}, not a regular file")
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"is larger than {limit / 2**20:g} MiB")
+    return data
 
 
 def real_target(target: str | Path) -> Path:

@@ -20,6 +20,18 @@ FLAT = SCENARIO_DIR / "flat_line.toml"
 SHORT = ["--set", "run.duration=1", "--quiet"]
 
 
+def run_cli(capsys, monkeypatch, cwd: Path, child: bool, *args) -> tuple[int, str, str]:
+    """The CLI's main in this process, or (``child``: where the old code hung, on a FIFO) in a child
+    process with a timeout, so that a hang fails the test instead of holding the suite."""
+    import subprocess
+
+    if not child:
+        return run_main(capsys, monkeypatch, cwd, *args)
+    r = subprocess.run([sys.executable, "-m", "hylos_sim", *map(str, args)], cwd=cwd, capture_output=True,
+                       text=True, timeout=60)
+    return r.returncode, r.stdout, r.stderr
+
+
 def meta_recording(path: Path, scenario: dict) -> None:
     """A recording holding only ``scenario`` and a complete end of run: what a received file may say."""
     import rerun as rr
@@ -249,7 +261,6 @@ OUTPUTS = {  # case: (the options, words of the error line); "{dev}": a device n
 @pytest.mark.parametrize("case", OUTPUTS)
 def test_an_output_that_would_replace_a_special_file_or_an_input_is_refused_before_the_run(inputs, capsys, monkeypatch, case):
     import os
-    import subprocess
 
     extra, words = OUTPUTS[case]
     if "{fifo}" in extra:
@@ -257,12 +268,7 @@ def test_an_output_that_would_replace_a_special_file_or_an_input_is_refused_befo
     dev = _device(inputs) if "{dev}" in extra else ""
     extra = [a.format(fifo="ff", dev=dev) for a in extra]
     before = snapshot(inputs)
-    if "{fifo}" in OUTPUTS[case][0]:  # a FIFO: in a child, so that the old code's hang is a failure, not a hung suite
-        r = subprocess.run([sys.executable, "-m", "hylos_sim", "run", "s.toml", *SHORT, *extra], cwd=inputs,
-                           capture_output=True, text=True, timeout=60)
-        code, out, err = r.returncode, r.stdout, r.stderr
-    else:
-        code, out, err = run_main(capsys, monkeypatch, inputs, "run", "s.toml", *SHORT, *extra)
+    code, out, err = run_cli(capsys, monkeypatch, inputs, "{fifo}" in OUTPUTS[case][0], "run", "s.toml", *SHORT, *extra)
     assert_fault(code, err, 2, before, inputs, *words)
     assert out == ""  # refused before the run
     assert not (inputs / "-").exists() and (not dev or not (inputs / dev).is_file())
@@ -449,4 +455,45 @@ def test_what_a_recording_cannot_write_back_is_refused_before_the_run(tmp_path, 
     before = snapshot(tmp_path)
     code, out, err = run_main(capsys, monkeypatch, tmp_path, "run", sc, *SHORT, "--json", "m.json", "--set", setting)
     assert_fault(code, err, 2, before, tmp_path, f"s.toml: {key}:", "date or time")
+    assert out == ""
+
+
+# --- item 5: bounded input reads -------------------------------------------------------------------
+
+SWEEP = f'[sweep]\nscenario = "{FLAT}"\n[fixed]\n"run.duration" = 0.3\n[vary]\n"run.seed" = [1, 2]\n'
+DEEP = "[" * 1000 + "]" * 1000
+INPUTS = {  # case: (what to make in the folder, the command, words of the error line, run in a child)
+    "/dev/zero as the scenario": ({}, ["run", "/dev/zero", "--no-rrd"], ["/dev/zero", "not a regular file"], False),
+    "a FIFO as the scenario": ({"s.toml": "fifo"}, ["run", "s.toml", "--no-rrd"], ["s.toml", "is a FIFO"], True),
+    "a scenario of 5 MiB": ({"s.toml": "# x\n" * (5 << 18)}, ["run", "s.toml", "--no-rrd"], ["s.toml", "larger than 4 MiB"], False),
+    "arrays nested 1000 deep": ({"s.toml": f"description = {DEEP}\n"}, ["run", "s.toml", "--no-rrd"],
+                                ["s.toml", "nested more than 32 deep"], False),
+    "--set nested 1000 deep": ({}, ["run", FLAT, "--no-rrd", "--set", f"controller.options.x={DEEP}"],
+                               ["--set: controller.options.x", "nested more than 32 deep"], False),
+    "a FIFO as the sweep": ({"w.toml": "fifo"}, ["sweep", "w.toml"], ["w.toml", "is a FIFO"], True),
+    "a FIFO as runs.jsonl": ({"w.toml": SWEEP, "out/runs.jsonl": "fifo"}, ["sweep", "w.toml", "--out", "out"],
+                             ["runs.jsonl", "is a FIFO"], True),
+    "runs.jsonl linked to /dev/full": ({"w.toml": SWEEP, "out/runs.jsonl": "->/dev/full"}, ["sweep", "w.toml", "--out", "out"],
+                                       ["runs.jsonl", "is a device"], True),
+    "sweep --plot p.txt": ({"w.toml": SWEEP}, ["sweep", "w.toml", "--out", "out", "--plot", "p.txt"], ["--plot p.txt", ".png, .pdf or .svg"], False),
+}
+
+
+@pytest.mark.parametrize("case", INPUTS)
+def test_inputs_are_read_bounded_and_only_from_regular_files(tmp_path, capsys, monkeypatch, case):
+    import os
+
+    files, args, words, child = INPUTS[case]
+    for name, content in files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if content == "fifo":
+            os.mkfifo(path)
+        elif content.startswith("->"):
+            path.symlink_to(content[2:])
+        else:
+            path.write_text(content)
+    before = snapshot(tmp_path)
+    code, out, err = run_cli(capsys, monkeypatch, tmp_path, child, *args, "--quiet")
+    assert_fault(code, err, 2, before, tmp_path, *words)
     assert out == ""

@@ -11,7 +11,6 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -99,10 +98,13 @@ class RecordingReader:
         self._server.__exit__(*exc)
 
     def _toml(self, entity: str, text: str) -> dict:
+        from ..config import parse_toml
+        from ..errors import ConfigError
+
         try:
-            return tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise RecordingError(self.path, f"its {entity} is not valid TOML: {exc}") from None
+            return parse_toml(text, str(self.path), entity)
+        except ConfigError as exc:  # not TOML, or nested too deep for Python's recursion
+            raise RecordingError(self.path, f"its {entity} is {exc.message}") from None
 
     def _static_text(self, entity: str) -> str | None:
         try:

@@ -42,12 +42,13 @@ import numpy as np
 from ..config import field as cfield
 from ..config import load_config, read_toml
 from ..errors import ConfigError, HylosError
-from ..files import atomic_path, check_name, pyplot
+from ..files import atomic_path, check_name, pyplot, read_regular
 from .runs import failed_row, run_id, run_one  # noqa: F401 (run_one: part of this module's interface)
 
 GRID_SPECS = ("range", "linspace")
 RANDOM_SPECS = ("uniform", "normal", "randint", "choice")
 MAX_RUNS = 100_000  # points in one sweep
+RUNS_LOG_LIMIT = 1 << 30  # bytes of runs.jsonl read back (a row is about 2 KB: 100k runs take 0.2 GiB)
 
 
 @dataclass
@@ -339,11 +340,14 @@ class SweepRun:
         out: dict[str, dict] = {}
         self.skipped: list[tuple[int, str]] = []
         try:
-            raw = self.log_path.read_bytes()
+            raw = read_regular(self.log_path, RUNS_LOG_LIMIT)
         except FileNotFoundError:
             return out
         except OSError as exc:
             raise HylosError(f"{self.log_path}: cannot be read ({exc.strerror})") from None
+        except ValueError as exc:  # a FIFO (it hung), a link to /dev/full (it grew the process to 24 GB), too large
+            raise HylosError(f"{self.log_path}: {exc}: the sweep's log must be a regular file of at most "
+                             f"{RUNS_LOG_LIMIT >> 30} GiB") from None
         for n, line in enumerate(raw.split(b"\n"), 1):
             if not line.strip():
                 continue
