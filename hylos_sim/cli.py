@@ -154,6 +154,9 @@ def _scenario_from_recording(path: Path, overrides: dict, trusted: bool = False)
 
     with RecordingReader(path) as rec:
         data = rec.scenario
+        cut = rec.cut_short(("/posture/pitch/true",))  # a run again of a cut recording would not be the run it holds
+    if cut is not None:
+        raise HylosError(f"{path}: {cut}: it is not replayed")
     if overrides:
         data = apply_overrides(data, overrides, f"{path} (--set)")
     ctl = data.get("controller") if isinstance(data, dict) else None
@@ -166,6 +169,8 @@ def _print_summary(info: dict) -> None:
     if info["description"]:
         print(f"  {info['description']}")
     print("  versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()))
+    if not info["footer"] and not info["cut_short"]:  # the end-of-run record is written after every sample
+        print("  no Rerun footer (cut after its end-of-run record, or saved by a viewer): its run is whole")
     print("  metrics recomputed from the recorded traces:")
     print(format_metrics(info["metrics"]))
 
@@ -226,6 +231,9 @@ def cmd_inspect(args) -> int:
         from .report import finite_or_none
 
         _write_json(Path(args.json), finite_or_none(out))
+    if info["cut_short"]:  # reported above with what is there; not a recording to pass as complete
+        print(f"hylos-sim: error: {info['file']}: {info['cut_short']}: the metrics above are of what is there", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -497,3 +497,34 @@ def test_inputs_are_read_bounded_and_only_from_regular_files(tmp_path, capsys, m
     code, out, err = run_cli(capsys, monkeypatch, tmp_path, child, *args, "--quiet")
     assert_fault(code, err, 2, before, tmp_path, *words)
     assert out == ""
+
+
+# --- item 8: recordings cut short ------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def whole_recording(tmp_path_factory):
+    """A 2 s recording (written in a child: main() here would leave its signal handlers)."""
+    import subprocess
+
+    folder = tmp_path_factory.mktemp("whole")
+    subprocess.run([sys.executable, "-m", "hylos_sim", "run", FLAT, "--set", "run.duration=2", "--set",
+                    "recording.flush_period=0.5", "--rrd", "a.rrd", "--quiet"], cwd=folder, check=True,
+                   capture_output=True, timeout=120)
+    return (folder / "a.rrd").read_bytes()
+
+
+@pytest.mark.parametrize("command", ["inspect", "run --from-rrd"])
+@pytest.mark.parametrize("percent", [5, 12, 30, 45, 50, 70, 80])
+def test_a_recording_cut_short_is_reported_as_cut_short(tmp_path, capsys, monkeypatch, whole_recording, percent, command):
+    """A file cut at a fraction of its length: inspect says it is cut short and how much is there,
+    --from-rrd refuses it; neither calls it complete or "not a hylos-sim recording" (they did at
+    50-99 % and at 12-45 %: Rerun wrote the small metadata chunks last)."""
+    (tmp_path / "cut.rrd").write_bytes(whole_recording[: len(whole_recording) * percent // 100])
+    before = snapshot(tmp_path)
+    args = ["inspect", "cut.rrd"] if command == "inspect" else ["run", "--from-rrd", "cut.rrd", "--no-rrd", "--quiet"]
+    code, out, err = run_main(capsys, monkeypatch, tmp_path, *args)
+    line = err.strip().splitlines()[-1]
+    assert code == 2 and "Traceback" not in err and "cut short" in line, err
+    assert "not a hylos-sim recording" not in err and "complete" not in out
+    assert any(w in line for w in ("samples", "KiB")), line  # how much is there
+    assert snapshot(tmp_path) == before

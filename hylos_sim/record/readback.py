@@ -23,6 +23,10 @@ INSPECT_METRICS = ("pitch_error_max_deg", "pitch_error_rms_deg", "roll_error_max
                    "cross_track_max_m", "cross_track_rms_m", "heading_error_max_deg", "slip_max_mps", "slip_rms_mps")
 
 
+TRUTH_SERIES = ("/posture/pitch/true", "/posture/roll/true", "/tracking/cross_track", "/tracking/heading_error",
+                "/contacts/slip")  # the truth-rate series the recomputed metrics read
+
+
 class RecordingError(HylosError):
     """A file that is not a readable, complete hylos-sim recording."""
 
@@ -73,16 +77,20 @@ class RecordingReader:
         try:
             self._dataset = self._server.client().get_dataset("run")
             if not self._dataset.segment_ids():
-                raise RecordingError(self.path, "holds no recording (truncated or corrupt)")
+                raise RecordingError(self.path, f"holds no recording: cut short or corrupt ({self._size()}"
+                                     + ("" if self.has_footer else ", no Rerun footer") + ")")
             self.scenario_text = self._static_text("/meta/scenario")
             if self.scenario_text is None:
+                if not self.has_footer:  # Rerun's batcher may write the small metadata chunks late: a cut file loses them
+                    raise RecordingError(self.path, f"is cut short: {self._size()}, no Rerun footer, and its "
+                                         "metadata (/meta/scenario) is not in what is there")
                 raise RecordingError(self.path, "is not a hylos-sim recording (no /meta/scenario)")
             self.scenario = self._toml("/meta/scenario", self.scenario_text)
             self.versions = self._toml("/meta/versions", self._static_text("/meta/versions") or "")
             end = self._static_text("/meta/run_end")
             if end is None:
-                raise RecordingError(self.path, "is truncated: it has no end-of-run record (/meta/run_end)"
-                                     + ("" if self.has_footer else " and no Rerun footer"))
+                raise RecordingError(self.path, "is truncated (cut short): it has no end-of-run record (/meta/run_end)"
+                                     + ("" if self.has_footer else " and no Rerun footer") + f"; {self._reached()}")
             self.run_end = self._toml("/meta/run_end", end)
             if not isinstance(self.run_end.get("status", ""), str) or not isinstance(
                     self.run_end.get("sim_time", 0.0), (int, float)) or isinstance(self.run_end.get("sim_time"), bool):
@@ -96,6 +104,45 @@ class RecordingReader:
 
     def __exit__(self, *exc) -> None:
         self._server.__exit__(*exc)
+
+    def _reached(self) -> str:
+        """How much of the run a cut recording holds: the time its traces reach, and its size."""
+        try:
+            t = self.series(TRUTH_SERIES[0])[0]
+        except RecordingError:
+            return f"it holds no samples ({self._size()})"
+        duration = self.scenario.get("run", {}).get("duration") if isinstance(self.scenario.get("run"), dict) else None
+        of = f" of the {duration:g} s run" if isinstance(duration, (int, float)) and not isinstance(duration, bool) else ""
+        return f"its traces reach t = {t[-1] / 1e9:.2f} s{of} ({len(t)} samples, {self._size()})"
+
+    def _size(self) -> str:
+        try:
+            return f"{self.path.stat().st_size / 2**10:.0f} KiB"
+        except OSError:
+            return "its size unknown"
+
+    def cut_short(self, entities=TRUTH_SERIES) -> str | None:
+        """Why the recording is cut short, with how much of it is there; None when it holds all that
+        its end-of-run record says it should (``truth_samples`` in each truth series; recordings
+        made before that key have only their end-of-run record checked)."""
+        known = self.__dict__.setdefault("_cut", {})
+        if entities not in known:
+            known[entities] = self._cut_short(entities)
+        return known[entities]
+
+    def _cut_short(self, entities) -> str | None:
+        footer = "" if self.has_footer else ", no Rerun footer"
+        expected = self.run_end.get("truth_samples")
+        if isinstance(expected, int) and not isinstance(expected, bool) and expected > 0:
+            for entity in entities:
+                try:
+                    n = len(self.series(entity)[0])
+                except RecordingError:
+                    n = 0
+                if n < expected:
+                    return (f"is cut short: {entity} holds {n} of its {expected} samples "
+                            f"({100 * n / expected:.0f} %; {self._size()}{footer})")
+        return None
 
     def _toml(self, entity: str, text: str) -> dict:
         from ..config import parse_toml
@@ -151,7 +198,7 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
     except (TypeError, ValueError, AttributeError):
         raise RecordingError(rec.path, "its /meta/scenario has a malformed bounds.settle_time") from None
     settle_ns = int(round(settle * 1e9))
-    ended_early = rec.run_end.get("status", "complete") != "complete"
+    ended_early = rec.run_end.get("status", "complete") != "complete" or rec.cut_short() is not None
 
     def series(entity):
         try:
@@ -186,10 +233,12 @@ def summary(rec: RecordingReader) -> dict:
         float(sc.get("run", {}).get("duration", 0.0))
     except (TypeError, ValueError):
         raise RecordingError(rec.path, "its /meta/scenario has a malformed run.duration") from None
+    cut = rec.cut_short()
     return {"file": str(rec.path), "scenario": sc.get("name", "?"), "description": sc.get("description", ""),
             "duration_s": float(sc.get("run", {}).get("duration", float("nan"))),
-            "sim_time_s": float(rec.run_end.get("sim_time", float("nan"))), "status": rec.run_end.get("status", "?"),
-            "versions": rec.versions, "metrics": recorded_metrics(rec)}
+            "sim_time_s": float(rec.run_end.get("sim_time", float("nan"))),
+            "status": rec.run_end.get("status", "?") if cut is None else f"cut short, {cut.removeprefix('is cut short: ')}",
+            "cut_short": cut, "footer": rec.has_footer, "versions": rec.versions, "metrics": recorded_metrics(rec)}
 
 
 def plot(rec: RecordingReader, out: Path) -> None:

@@ -2,7 +2,8 @@
 
 The recording carries the scenario as run (TOML, overrides applied, self-contained) at
 ``/meta/scenario``, the software versions at ``/meta/versions``, and, written last,
-``/meta/run_end`` (status and simulated time): a recording without it was cut short. A file sink
+``/meta/run_end`` (status, simulated time, and the number of ground-truth samples each truth series
+holds: ``truth_samples``): a recording without it, or with fewer samples, was cut short. A file sink
 writes a unique temporary file beside ``path`` (``.<name>.<random>.tmp.rrd``), moved over ``path``
 by :meth:`Recorder.close` (removed by :meth:`Recorder.abort`), so an existing recording is never
 left half-written and two runs writing one recording cannot mix. A symlink is written through; a
@@ -113,12 +114,12 @@ class Recorder:
         with deferred() as signals:
             try:
                 self.telemetry.update()
-                self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.log.time!r}\n'),
-                             static=True)
                 if self.network:
-                    self._close_stream(signals)
+                    self._close_stream(signals, status)
                 else:
                     try:
+                        self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)  # every sample in the file before the record
+                        self._log_end(status)
                         self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)
                     except RuntimeError as exc:  # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
                         raise OutputError("--rrd", self.path, f"the recording could not be written ({str(exc).splitlines()[0]}); "
@@ -144,9 +145,18 @@ class Recorder:
             finally:
                 self.abort()
 
-    def _close_stream(self, signals: list[int]) -> None:
-        """Flush and disconnect a stream to a viewer, waiting at most :data:`NETWORK_FLUSH_TIMEOUT` +
-        :data:`DISCONNECT_TIMEOUT`, and not at all once Ctrl-C or SIGTERM came (``signals``: those
+    def _log_end(self, status: str) -> None:
+        """The end-of-run record, logged after every sample was flushed: a file that holds it holds
+        the run. ``truth_samples``: what each truth series holds (a reader finding fewer: cut short)."""
+        every = self.telemetry.truth_every
+        samples = (self.log.truth.n + every - 1) // every
+        self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.log.time!r}\n'
+                                                      f'truth_samples = {samples}\n'), static=True)
+
+    def _close_stream(self, signals: list[int], status: str) -> None:
+        """Flush, log the end-of-run record, flush and disconnect a stream to a viewer, waiting at most
+        2 :data:`NETWORK_FLUSH_TIMEOUT` + :data:`DISCONNECT_TIMEOUT` (11 s + 5 s for a viewer that takes
+        nothing), and not at all once Ctrl-C or SIGTERM came (``signals``: those
         :func:`.signals.deferred` held). Rerun's disconnect waits for the viewer without a bound (a
         peer that accepts and never reads held the process forever, deaf to both): it runs on a
         thread of its own, given up on after that; the file sink's data was flushed by then."""
@@ -157,11 +167,16 @@ class Recorder:
                 self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT)
             except RuntimeError as exc:
                 why.append(str(exc).splitlines()[0])
+            self._log_end(status)
+            try:
+                self.rec.flush(timeout_sec=1.0 if why else NETWORK_FLUSH_TIMEOUT)
+            except RuntimeError as exc:
+                why.append(str(exc).splitlines()[0])
             self.rec.disconnect()
 
         worker = threading.Thread(target=close, name="hylos-sim viewer disconnect", daemon=True)
         worker.start()
-        deadline = time.monotonic() + NETWORK_FLUSH_TIMEOUT + DISCONNECT_TIMEOUT
+        deadline = time.monotonic() + 2 * NETWORK_FLUSH_TIMEOUT + DISCONNECT_TIMEOUT
         while worker.is_alive() and not signals and time.monotonic() < deadline:
             worker.join(0.05)
         if worker.is_alive():
