@@ -23,8 +23,8 @@ INSPECT_METRICS = ("pitch_error_max_deg", "pitch_error_rms_deg", "roll_error_max
                    "cross_track_max_m", "cross_track_rms_m", "heading_error_max_deg", "slip_max_mps", "slip_rms_mps")
 
 
-TRUTH_SERIES = ("/posture/pitch/true", "/posture/roll/true", "/tracking/cross_track", "/tracking/heading_error",
-                "/contacts/slip")  # the truth-rate series the recomputed metrics read
+TRUTH_SERIES = ("/posture/pitch/true", "/posture/roll/true", "/tracking/cross_track", "/tracking/heading_error")
+# the truth-rate series the recomputed metrics read that have a value at every sample
 
 
 class RecordingError(HylosError):
