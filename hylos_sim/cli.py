@@ -98,6 +98,7 @@ def cmd_run(args) -> int:
     else:
         raise ConfigError("hylos-sim run", "SCENARIO", "give a scenario file or --from-rrd RUN.rrd")
     from .files import check_output
+    from .scenario import input_files
 
     sc = sim.scenario
     rrd = None if args.no_rrd else Path(args.rrd or f"{sc.name}.rrd")
@@ -111,7 +112,7 @@ def cmd_run(args) -> int:
     if args.video:
         check_output(args.video, "--video", devices=False)
     _check_distinct([("--rrd", rrd), ("--json", args.json), ("--video", args.video)],
-                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd), *_scenario_inputs(sc)])
+                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd), *input_files(sc)])
     _check_viewer(args)
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
     controller = "" if sc.controller.is_paper else f", controller {sc.controller.cls}"
@@ -180,6 +181,7 @@ def cmd_inspect(args) -> int:
     from .record.readback import RecordingReader, plot, summary
 
     from .report import inspect_report, scenario_differences
+    from .scenario import input_files
 
     if args.json:
         check_output(args.json, "--json", streams=True)
@@ -191,7 +193,7 @@ def cmd_inspect(args) -> int:
     replay = _scenario_from_recording(Path(args.recording), {}, args.trust_controller) if args.video else None
     _check_distinct([("--json", args.json), ("--plot", args.plot), ("--video", args.video)],
                     [("the recording", args.recording), ("--compare", args.compare),
-                     *(_scenario_inputs(replay) if replay is not None else [])])
+                     *(input_files(replay) if replay is not None else [])])
     with RecordingReader(args.recording) as rec:
         info = summary(rec)
         out = inspect_report(info, rec.scenario)
@@ -250,6 +252,10 @@ def _bar(done: int, total: int, failed: int, start: float) -> str:
     return f"\r  [{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs, {failed} not passing, ETA {eta:4.0f} s"
 
 
+REDO = {"lost": "lost (a worker or the scheduler died)", "failed": "failed (--retry-failed)",
+        "stale": "stale (made by another scenario, controller code or versions)"}
+
+
 def cmd_sweep(args) -> int:
     from . import sweep as sw
 
@@ -275,24 +281,30 @@ def cmd_sweep(args) -> int:
     if args.plot:
         _check_plot(args.plot)
     check_output(out / "runs.jsonl", "--out", create_parent=True, devices=False)  # it creates the folder
+    from .files import lock_folder
+
+    lock_folder(out)  # before anything in it is read or removed: one sweep a folder
     # the results' files, checked now rather than after the runs
     check_output(out / "results.parquet", "--out")
     if args.csv:
         check_output(out / "results.csv", "--csv")
-    from .scenario import load_scenario
+    from .scenario import input_files, load_scenario
 
     _check_distinct([("--plot", args.plot), ("--out", out / "runs.jsonl"), ("--out", out / "results.parquet"),
                      ("--csv", out / "results.csv" if args.csv else None)],
-                    [("the sweep", spec.source), ("its scenario", spec.scenario), *_scenario_inputs(load_scenario(spec.scenario, spec.fixed))])
+                    [("the sweep", spec.source), ("its scenario", spec.scenario), *input_files(load_scenario(spec.scenario, spec.fixed))])
     if args.rrd and (out / "rrd").exists() and not (out / "rrd").is_dir():
         raise HylosError(f"--rrd: {out / 'rrd'} is a file, not a folder for the recordings")
     if args.fresh and (out / "runs.jsonl").exists():
         (out / "runs.jsonl").unlink()
-    runner = sw.SweepRun(spec, out, rrd=args.rrd)
+    runner = sw.SweepRun(spec, out, rrd=args.rrd, retry_failed=args.retry_failed)
     points = spec.points()
     total = len(points)
     finished = runner.done()  # one pass over runs.jsonl
     already = sum(1 for p in points if sw.run_id(p) in finished)
+    if runner.redo:
+        print(f"hylos-sim: {runner.log_path}: finished runs done again: " + ", ".join(
+            f"{n} {REDO[why]}" for why, n in sorted(runner.redo.items())), file=sys.stderr)
     if runner.skipped:
         n, why = runner.skipped[0]
         print(f"hylos-sim: warning: {runner.log_path}: skipped {len(runner.skipped)} line(s) that are not runs "
@@ -331,6 +343,10 @@ def cmd_sweep(args) -> int:
         close(abort=interrupted)  # interrupted: the running batches are stopped, not waited for
     if not args.quiet and tty:
         print(file=sys.stderr)
+    lost = sum(1 for r in rows if r.get("lost"))
+    if lost:
+        print(f"hylos-sim: warning: {lost} run(s) were lost (a worker or the scheduler died): run the sweep again "
+              f"to do them", file=sys.stderr)
     written = sw.write_results(rows, out, csv=args.csv)
     print(sw.summarise(rows))
     if args.plot:
@@ -421,6 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--rrd", action="store_true", help="write each run's recording into <out>/rrd/")
     sw.add_argument("--plot", metavar="OUT.png", help="draw the spread of the errors (needs matplotlib)")
     sw.add_argument("--fresh", action="store_true", help="forget finished runs instead of resuming")
+    sw.add_argument("--retry-failed", action="store_true", help="on resume, run again the runs that failed "
+                    "(lost runs and runs made by other code or inputs are always run again)")
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
@@ -507,21 +525,6 @@ def _check_plot(path: str) -> None:
     check_output(path, "--plot")
     if Path(path).suffix.lower() not in (".png", ".pdf", ".svg"):
         raise HylosError(f"--plot {path}: the plot is written as .png, .pdf or .svg (got {Path(path).suffix or 'no suffix'!r})")
-
-
-def _scenario_inputs(sc) -> list[tuple[str, Any]]:
-    """The files a scenario reads (for :func:`_check_distinct`): its terrain definition, heightmap and
-    controller module (the scenario file itself is the caller's)."""
-    from .scenario import terrain_definition
-    from .world.terrain_kinds import heightmap_path
-
-    named = getattr(sc.terrain, "name", "")
-    found = [("the scenario's terrain definition", terrain_definition(named, sc.base_dir) if named else None),
-             ("the scenario's heightmap", heightmap_path(sc.terrain, sc.base_dir))]
-    if not sc.controller.is_paper:
-        module = sys.modules.get(sc.controller.cls.split(":")[0])  # imported by the loader already
-        found.append(("the scenario's controller module", getattr(module, "__file__", None)))
-    return found
 
 
 def _refuse_empty(args) -> None:

@@ -276,3 +276,25 @@ def check_name(name, source: str, key: str = "name") -> str:
     if len(name.encode()) > 200:
         raise ConfigError(source, key, f"is too long for a file name ({len(name.encode())} bytes, at most 200)")
     return name
+
+
+_LOCKS: dict[str, int] = {}  # folder -> the descriptor holding its lock, for the life of the process
+
+
+def lock_folder(folder: str | Path, what: str = "--out") -> None:
+    """Take the lock of an output folder (``flock`` on the folder itself: no file is left in it),
+    held until the process ends; another process holding it is a one-line OutputError. Taken
+    again by this process, it is a no-op."""
+    import fcntl
+
+    key = os.path.realpath(folder)
+    if key in _LOCKS:
+        return
+    fd = os.open(key, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise OutputError(what, folder, "another sweep is writing into this folder: wait for it, or give another --out") from None
+    _LOCKS[key] = fd
+

@@ -182,3 +182,20 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     if overrides:
         data = apply_overrides(data, overrides, f"{path} (--set)")
     return scenario_from_dict(data, str(path))
+
+
+def input_files(sc: Scenario) -> list[tuple[str, Path | None]]:
+    """The files a scenario reads besides its own: its terrain definition, its heightmap and its
+    controller's module, each as (what, path or None). Outputs must not land on them; a sweep's
+    run identity hashes them."""
+    import sys
+
+    named = getattr(sc.terrain, "name", "")
+    found = [("the scenario's terrain definition", terrain_definition(named, sc.base_dir) if named else None),
+             ("the scenario's heightmap", tk.heightmap_path(sc.terrain, sc.base_dir))]
+    if not sc.controller.is_paper:  # imported by the loader already
+        module = sys.modules.get(sc.controller.cls.split(":")[0])
+        file = getattr(module, "__file__", None)
+        found.append(("the scenario's controller module", Path(file) if file else None))
+    return found
+

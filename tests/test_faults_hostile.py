@@ -528,3 +528,117 @@ def test_a_recording_cut_short_is_reported_as_cut_short(tmp_path, capsys, monkey
     assert "not a hylos-sim recording" not in err and "complete" not in out
     assert any(w in line for w in ("samples", "KiB")), line  # how much is there
     assert snapshot(tmp_path) == before
+
+
+# --- item 3: sweeps lose nothing and reuse nothing stale -------------------------------------------
+
+def test_a_controller_module_is_imported_per_search_path(tmp_path, monkeypatch):
+    """Two folders with a ctl.py each: the class comes from the folder asked for, each time, in any
+    order (sys.modules cached the first folder's, which ran for every row of a sweep varying
+    controller.search_path)."""
+    from hylos_sim.control.loading import load_controller_class
+
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "ctlx.py").write_text(f"class C:\n    WHERE = {name!r}\n    def step(self, m):\n        pass\n")
+    monkeypatch.delitem(sys.modules, "ctlx", raising=False)
+    got = [load_controller_class("ctlx:C", "s.toml", tmp_path / w).WHERE for w in "abba"]
+    assert got == list("abba")
+    monkeypatch.delitem(sys.modules, "ctlx", raising=False)
+
+
+SWEEP_RESUME = {  # case: (what changes between the two sweeps, options of the second, runs done again)
+    "nothing": ("", [], 0),
+    "the controller's code": ("code", [], 2),
+    "the base scenario": ("scenario", [], 2),
+    "a lost row": ("lost", [], 1),
+    "a failed row, with --retry-failed": ("failed", ["--retry-failed"], 1),
+    "a failed row, without": ("failed", [], 0),
+}
+
+
+@pytest.mark.parametrize("case", SWEEP_RESUME)
+def test_a_resumed_sweep_runs_again_what_is_lost_or_stale(tmp_path, capsys, monkeypatch, case):
+    import json
+
+    change, options, again = SWEEP_RESUME[case]
+    write_controller(tmp_path, "pass", module="swctl")
+    (tmp_path / "s.toml").write_text(FLAT.read_text() + '\n[controller]\nclass = "swctl:Faulty"\n')
+    (tmp_path / "w.toml").write_text('[sweep]\nscenario = "s.toml"\n[fixed]\n"run.duration" = 0.3\n[vary]\n"run.seed" = [1, 2]\n')
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    monkeypatch.delitem(sys.modules, "swctl", raising=False)
+    sweep = ["sweep", "w.toml", "--out", "out", "--workers", "1", "--quiet"]
+    code, _, err = run_main(capsys, monkeypatch, tmp_path, *sweep)
+    assert code == 0, err
+    log = tmp_path / "out" / "runs.jsonl"
+    rows = [json.loads(ln) for ln in log.read_text().splitlines()]
+    if change == "code":
+        (tmp_path / "swctl.py").write_text((tmp_path / "swctl.py").read_text() + "\n# changed\n")
+    elif change == "scenario":
+        (tmp_path / "s.toml").write_text((tmp_path / "s.toml").read_text().replace("[start]", "[start]\ny = 0.01"))
+    elif change in ("lost", "failed"):
+        rows[0]["error"] = "the run was lost: KilledWorker" if change == "lost" else "simulation stopped at t = 0.1 s: x"
+        rows[0]["passed"] = False
+        log.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    monkeypatch.delitem(sys.modules, "swctl", raising=False)
+    code, _, err = run_main(capsys, monkeypatch, tmp_path, *sweep, *options)
+    assert code == 0, err
+    assert len(log.read_text().splitlines()) == 2 + again
+    if again:
+        assert "finished runs done again" in err
+
+
+def test_two_sweeps_into_one_folder_the_second_is_refused(tmp_path, capsys, monkeypatch):
+    """The output folder's lock (a process holding it stands for a sweep writing there)."""
+    import subprocess
+
+    (tmp_path / "out").mkdir()
+    (tmp_path / "w.toml").write_text(f'[sweep]\nscenario = "{FLAT}"\n[fixed]\n"run.duration" = 0.3\n[vary]\n"run.seed" = [1]\n')
+    holder = subprocess.Popen([sys.executable, "-c", "import fcntl, os, sys\nfd = os.open(sys.argv[1], os.O_RDONLY)\n"
+                               "fcntl.flock(fd, fcntl.LOCK_EX)\nprint('locked', flush=True)\nsys.stdin.read()\n",
+                               str(tmp_path / "out")], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        before = snapshot(tmp_path)
+        code, out, err = run_main(capsys, monkeypatch, tmp_path, "sweep", "w.toml", "--out", "out", "--quiet")
+        assert_fault(code, err, 2, before, tmp_path, "--out out", "another sweep is writing into this folder")
+    finally:
+        holder.communicate("", timeout=30)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "pidfd_open"), reason="waits on a pidfd (Linux)")
+def test_the_workers_die_with_their_sweep(tmp_path):
+    """kill -9 of a sweep: its forked worker dies with it (it lived on)."""
+    import os
+    import select
+    import signal
+    import subprocess
+
+    write_controller(tmp_path, "if k == 0:\n    print('worker pid', os.getpid(), flush=True)", module="pidctl")
+    (tmp_path / "s.toml").write_text(FLAT.read_text() + '\n[controller]\nclass = "pidctl:Faulty"\n')
+    (tmp_path / "w.toml").write_text('[sweep]\nscenario = "s.toml"\n[fixed]\n"run.duration" = 600.0\n[vary]\n"run.seed" = [1]\n')
+    sweep = subprocess.Popen([sys.executable, "-m", "hylos_sim", "sweep", "w.toml", "--out", "out", "--workers", "1", "--quiet"],
+                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    worker = None
+    try:
+        for line in sweep.stdout:  # the controller's print, from the worker
+            if line.startswith("worker pid"):
+                worker = int(line.split()[-1])
+                break
+        assert worker is not None and worker != sweep.pid
+        fd = os.pidfd_open(worker)
+        sweep.send_signal(signal.SIGKILL)
+        sweep.wait(timeout=30)
+        poller = select.poll()
+        poller.register(fd, select.POLLIN)  # readable when the process has ended
+        assert poller.poll(30_000), f"worker {worker} outlived its sweep"
+        os.close(fd)
+    finally:
+        if sweep.poll() is None:
+            sweep.kill()
+        if worker is not None:
+            try:
+                os.kill(worker, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

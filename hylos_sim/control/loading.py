@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import importlib.machinery
+import os
 import re
 import sys
 from dataclasses import dataclass
@@ -83,21 +85,63 @@ def check_trusted(name: str, source: str, trusted: bool) -> None:
                           f"and run its code; give {TRUST_FLAG} if you trust this recording")
 
 
+_SEARCH_DIRS: set[str] = set()  # the folders _import appended to sys.path
+_FROM_FOLDER: dict[tuple[str, str], Any] = {}  # (module, folder) -> the module imported from that folder
+
+
+def _import(module_name: str, search_dir: str | Path | None):
+    """The module ``module_name``: from the Python path, else from ``search_dir``, one module per
+    folder. ``sys.modules`` holds one module a name: a sweep varying ``controller.search_path``
+    between two folders with a ``ctl.py`` each ran the first folder's for every row; a module
+    found in a folder is now imported from that folder, and kept per folder."""
+    if search_dir is None:
+        return importlib.import_module(module_name)
+    folder = os.path.realpath(search_dir)
+    key = (module_name, folder)
+    if key in _FROM_FOLDER:  # the name is this folder's module again (for what reads sys.modules)
+        sys.modules[module_name] = _FROM_FOLDER[key]
+        return _FROM_FOLDER[key]
+    top = module_name.split(".")[0]
+    proper = [p for p in sys.path if p not in _SEARCH_DIRS]
+    if (top in sys.builtin_module_names or importlib.machinery.PathFinder.find_spec(top, proper) is not None
+            or importlib.machinery.PathFinder.find_spec(top, [folder]) is None):
+        _append(folder)  # on the Python path (it comes first), or not in the folder: by name
+        return importlib.import_module(module_name)
+    loaded = getattr(sys.modules.get(top), "__file__", None)
+    if loaded is not None and not os.path.realpath(loaded).startswith(folder + os.sep):
+        for name in [n for n in sys.modules if n == top or n.startswith(top + ".")]:
+            del sys.modules[name]  # the same name from another folder: this folder's is imported below
+    saved = list(sys.path)
+    sys.path.insert(0, folder)
+    try:
+        module = importlib.import_module(module_name)
+    finally:
+        sys.path[:] = saved
+        _append(folder)
+    _FROM_FOLDER[key] = module
+    return module
+
+
+def _append(folder: str) -> None:
+    if folder not in sys.path:
+        sys.path.append(folder)
+        _SEARCH_DIRS.add(folder)
+
+
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
     """Import the controller class ``package.module:Name``; a one-line :class:`ConfigError` if it cannot be used.
 
-    The module is looked for on the Python path, then in ``search_dir`` (appended to the path).
+    The module is looked for on the Python path, then in ``search_dir`` (appended to the path),
+    one module per folder (:func:`_import`).
     """
     if name == PAPER_CLASS:
         return PaperController
     if not _NAME.fullmatch(name):
         raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
     module_name, attr = name.split(":")
-    if search_dir is not None and str(search_dir) not in sys.path:
-        sys.path.append(str(search_dir))
     try:
         with contextlib.redirect_stdout(sys.stderr):  # what its import prints is not the command's output (--json -)
-            obj: Any = importlib.import_module(module_name)
+            obj: Any = _import(module_name, search_dir)
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # the user's module failed to import (or exited): say why, in one line

@@ -133,14 +133,26 @@ def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nth
     return rows
 
 
-def _quiet_worker() -> None:
+def _quiet_worker(parent: int | None = None) -> None:
     """A worker process leaves Ctrl-C to the CLI, which stops it (``close(abort=True)``), and dies
     without a traceback when stopped: SIGINT ignored (a terminal sends it to the whole process
-    group), SIGTERM at its default (the CLI's handler, inherited by the fork, would raise)."""
+    group), SIGTERM at its default (the CLI's handler, inherited by the fork, would raise). It
+    dies with its sweep: on Linux the kernel kills it when the sweep's process ends, ``kill -9``
+    included (the workers lived on); ``parent``: the sweep's process id, gone already = exit now."""
+    import os
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the pool's own checks remain
+        pass
+    if parent is not None and os.getppid() != parent:  # the sweep died before the kernel was told
+        os._exit(1)
 
 
 def local_pool(workers: int):
@@ -151,7 +163,9 @@ def local_pool(workers: int):
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_quiet_worker)
+    import os
+
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_quiet_worker, initargs=(os.getpid(),))
 
     def close(abort: bool = False) -> None:
         """Wait for the workers; ``abort`` (Ctrl-C): drop the batches not started and stop the

@@ -42,7 +42,7 @@ import numpy as np
 from ..config import field as cfield
 from ..config import load_config, read_toml
 from ..errors import ConfigError, HylosError
-from ..files import atomic_path, check_name, pyplot, read_regular
+from ..files import atomic_path, check_name, lock_folder, pyplot, read_regular
 from .runs import failed_row, run_id, run_one  # noqa: F401 (run_one: part of this module's interface)
 
 GRID_SPECS = ("range", "linspace")
@@ -246,6 +246,27 @@ def check_sweep_points(sweep: Sweep) -> None:
             raise ConfigError(src, f"vary ({exc.key})", f"{exc.message} in run {json.dumps(point, sort_keys=True, default=str)}") from None
 
 
+LOST = "the run was lost"  # how a lost run's error starts: it is done again on resume
+
+
+def sweep_identity(sweep: Sweep) -> str:
+    """What a sweep's results depend on besides each run's overrides (its ``run_id``): the bytes of
+    the base scenario, of the files it reads (terrain definition, heightmap, controller module)
+    and the versions. A finished row made under another identity is stale and run again."""
+    import hashlib
+
+    from ..scenario import input_files, load_scenario
+    from ..version import versions
+
+    h = hashlib.sha1(json.dumps(versions(), sort_keys=True).encode())
+    base = load_scenario(sweep.scenario, sweep.fixed)
+    for _, path in [("scenario", Path(sweep.scenario)), *input_files(base)]:
+        h.update(str(path).encode() + b"\0")
+        if path is not None and path.is_file():
+            h.update(hashlib.sha1(path.read_bytes()).digest())
+    return h.hexdigest()[:12]
+
+
 ROW_KEYS = {"run_id": str, "overrides": dict, "metrics": dict, "failures": list, "passed": bool}
 
 
@@ -326,16 +347,22 @@ def remote_executor(address: str, timeout: float = CONNECT_TIMEOUT):
 class SweepRun:
     """Runs a sweep's points on an executor, appending each finished run to ``runs.jsonl``."""
 
-    def __init__(self, sweep: Sweep, out_dir: Path, rrd: bool = False):
-        self.sweep, self.out_dir, self.rrd = sweep, Path(out_dir), rrd
+    def __init__(self, sweep: Sweep, out_dir: Path, rrd: bool = False, retry_failed: bool = False):
+        """``retry_failed``: runs that failed (raised, stopped) are done again on resume, as lost
+        runs (a worker that died, a scheduler gone) always are."""
+        self.sweep, self.out_dir, self.rrd, self.retry_failed = sweep, Path(out_dir), rrd, retry_failed
         self.log_path = self.out_dir / "runs.jsonl"
+        self.identity = sweep_identity(sweep)
+        self.redo: dict[str, int] = {}  # why finished rows are done again: "lost", "failed", "stale"
 
     def done(self) -> dict[str, dict]:
         """Runs already finished (an interrupted sweep's), by run id, read in one pass.
 
         A line that is not a run's row (not JSON, not UTF-8, a row without its keys, a run id
         that does not match its overrides) is skipped and listed in ``self.skipped`` as
-        ``(line number, why)``.
+        ``(line number, why)``. A row is not reused, and its run is done again (counted in
+        ``self.redo``), when it was lost, when it failed and ``retry_failed`` is set, or when it is
+        stale: made by another scenario as run, controller code or versions (:func:`sweep_identity`).
         """
         out: dict[str, dict] = {}
         self.skipped: list[tuple[int, str]] = []
@@ -355,8 +382,24 @@ class SweepRun:
             if row is None:
                 self.skipped.append((n, why))
             else:
-                out[row["run_id"]] = row
+                out[row["run_id"]] = row  # the last row of a run is the one that counts
+        self.redo = {}
+        for rid, row in list(out.items()):
+            why = self._redo(row)
+            if why:
+                self.redo[why] = self.redo.get(why, 0) + 1
+                del out[rid]
         return out
+
+    def _redo(self, row: dict) -> str:
+        """Why a finished row is not reused ("" : it is)."""
+        if row.get("lost") or str(row.get("error") or "").startswith(LOST):
+            return "lost"
+        if row.get("identity", self.identity) != self.identity:  # none: a row from before identities, reused
+            return "stale"
+        if self.retry_failed and row.get("error"):
+            return "failed"
+        return ""
 
     def _repair_log(self) -> None:
         """Cut a torn last line (an interrupted write) so that the next row starts on a line of its own."""
@@ -386,6 +429,7 @@ class SweepRun:
         from . import batches
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        lock_folder(self.out_dir)  # two sweeps into one folder ran every run twice
         points = self.sweep.points()
         finished = self.done()
         todo = [p for p in points if run_id(p) not in finished]
@@ -406,6 +450,7 @@ class SweepRun:
             def keep(row: dict) -> None:
                 nonlocal k
                 k += 1
+                row["identity"] = self.identity
                 log.write(json.dumps(row, default=_jsonable) + "\n")
                 log.flush()
                 rows[row["run_id"]] = row
@@ -419,7 +464,7 @@ class SweepRun:
                     lost.extend(futures[fut])
                     continue
                 except Exception as exc:  # the batch killed its worker (KilledWorker) or was lost: recorded, the sweep goes on
-                    batch_rows = [failed_row(p, f"the run was lost: {type(exc).__name__}: {exc}") for p in futures[fut]]
+                    batch_rows = [failed_row(p, f"{LOST}: {type(exc).__name__}: {exc}") for p in futures[fut]]
                 for row in batch_rows:
                     keep(row)
             # the innocent and the guilty: each lost point again, alone in a fresh worker process
@@ -429,7 +474,7 @@ class SweepRun:
                 try:
                     (row,) = pool.submit(batches.run_batch, str(self.sweep.scenario), [point], rrd_dir, 1).result()
                 except BrokenProcessPool:
-                    row = failed_row(point, "the run was lost: it killed its worker process (run alone, it did again)")
+                    row = failed_row(point, f"{LOST}: it killed its worker process (run alone, it did again)")
                 finally:
                     close()
                 keep(row)

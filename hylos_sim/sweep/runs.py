@@ -36,8 +36,8 @@ def error_row(row: dict, exc: BaseException) -> None:
 
 
 def failed_row(overrides: dict, error: str) -> dict:
-    """The row of a run that did not come back from its worker."""
-    return {**new_row(overrides), "error": error, "passed": False, "wall_s": 0.0}
+    """The row of a run that did not come back from its worker (lost: done again on resume)."""
+    return {**new_row(overrides), "error": error, "passed": False, "wall_s": 0.0, "lost": True}
 
 
 def run_one(scenario: str, overrides: dict, rrd_dir: str | None = None) -> dict:
