@@ -155,7 +155,7 @@ def load_config(cls, data: Any, source: str, prefix: str = ""):
     """
     if not isinstance(data, dict):
         raise ConfigError(source, prefix, f"must be a table (got {data!r})")
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)  # cached: get_type_hints was a quarter of a sweep's pre-check
     fields = {table_key(f): f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -201,10 +201,21 @@ def read_toml(path: Path) -> dict:
     except ValueError as exc:  # a device, a FIFO, too large
         raise ConfigError(str(path), "", f"{exc}: a TOML file is read from a regular file of at most "
                           f"{MAX_TOML_BYTES >> 20} MiB") from None
+    key = (str(path), raw)
+    if key in _PARSED:  # a sweep's pre-check reads the same files once a point: parsed once
+        return copy.deepcopy(_PARSED[key])  # the caller's to change
     try:
-        return parse_toml(raw.decode("utf-8"), str(path), "")
+        data = parse_toml(raw.decode("utf-8"), str(path), "")
     except UnicodeDecodeError:
         raise ConfigError(str(path), "", "not a text file") from None
+    if len(raw) <= 1 << 16:  # small files only: the cache holds at most 32 x 64 KiB
+        if len(_PARSED) >= 32:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = copy.deepcopy(data)
+    return data
+
+
+_PARSED: dict[tuple[str, bytes], dict] = {}  # read_toml's: (file, its bytes) -> its table
 
 
 def parse_toml(text: str, source: str, key: str) -> dict:

@@ -234,13 +234,17 @@ def check_sweep_points(sweep: Sweep) -> None:
 
     src = str(sweep.source)
     terrains: dict[str, Any] = {}
+    placed: set[str] = set()  # (terrain, start, path) already found inside: the path is built once for them
     for point in sweep.points():
         try:
             sc = load_scenario(sweep.scenario, point)
             key = json.dumps([to_dict(sc.terrain), str(sc.base_dir)], sort_keys=True, default=str)
             if key not in terrains:
                 terrains[key] = terrain_extent(sc.terrain, sc.base_dir, sc.source)
-            check_placement(sc, terrains[key])
+            where = json.dumps([key, to_dict(sc.start), to_dict(sc.path)], sort_keys=True, default=str)
+            if where not in placed:
+                check_placement(sc, terrains[key])
+                placed.add(where)
             check_memory(sc)
         except ConfigError as exc:
             raise ConfigError(src, f"vary ({exc.key})", f"{exc.message} in run {json.dumps(point, sort_keys=True, default=str)}") from None
