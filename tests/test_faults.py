@@ -196,13 +196,13 @@ def test_2_runs_that_end_before_their_first_sample(tmp_path, capsys, monkeypatch
     before = snapshot(tmp_path)
     code, _, err = run_main(capsys, monkeypatch, tmp_path, "run", FLAT, "--set", "run.duration=0.01", "--quiet")
     assert_fault(code, err, 2, before, tmp_path, "run.duration", "control period")
-    # a NaN target at tick 0: MuJoCo's warning stops the run before any sample
+    # a NaN target at tick 0 stops the run before any sample
     work = tmp_path / "w"
     work.mkdir()
     sc = faulty_scenario(work, "if k == 0:\n    return np.full((4, 4), np.nan)")
     code, out, err = run_main(capsys, monkeypatch, work, "run", sc, "--quiet", "--json", "m.json", "--rrd", "r.rrd")
     assert code == 3, err
-    error_line(err, "simulation stopped", "BADCTRL")
+    error_line(err, "simulation stopped", "not finite (nan)")  # refused as the controller's fault (issue 23)
     data = json.loads((work / "m.json").read_text())
     assert data["metrics"]["pitch_error_max_deg"] is None and data["error"].startswith("simulation stopped")
     assert "pitch_error_max_deg" in out and "nan" in out
