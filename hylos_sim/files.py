@@ -173,11 +173,43 @@ def check_output(target: str | Path, what: str = "output", *, create_parent: boo
 
 
 def unique_temp(target: Path) -> Path:
-    """A new empty file beside ``target``, named ``.<name>.<random>.tmp<suffix>`` (the suffix kept for
-    writers that infer the format from it)."""
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}", dir=target.parent)
+    """A new empty file beside ``target``, named ``.<name>.<pid>-<random>.tmp<suffix>`` (the suffix kept
+    for writers that infer the format from it). Those that a writer killed without a chance to
+    clean up left (``kill -9``, SIGQUIT, ``os._exit``) are removed first: :func:`remove_stale_temps`."""
+    remove_stale_temps(target)
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}-", suffix=f".tmp{target.suffix}", dir=target.parent)
     os.close(fd)
     return Path(name)
+
+
+def remove_stale_temps(target: Path) -> list[Path]:
+    """Remove the temporary files of ``target`` whose writer process is gone; returns them."""
+    removed = []
+    prefix = f".{target.name}."
+    try:
+        names = [n for n in os.listdir(target.parent) if n.startswith(prefix) and ".tmp" in n]
+    except OSError:
+        return removed
+    for n in names:
+        pid = n[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        try:
+            os.unlink(target.parent / n)
+            removed.append(target.parent / n)
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def _explain(exc: OSError) -> str:

@@ -642,3 +642,18 @@ def test_the_workers_die_with_their_sweep(tmp_path):
                 os.kill(worker, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_temporary_files_of_a_killed_writer_are_removed_by_the_next_run(tmp_path, capsys, monkeypatch):
+    """kill -9 (or SIGQUIT, os._exit) leaves the writer's .<name>.<pid>-<random>.tmp.rrd beside the
+    recording; the next write of that file removes those whose process is gone, not a live one's."""
+    import os
+    import subprocess
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = int(gone.stdout)
+    (tmp_path / f".flat_line.rrd.{dead}-abc123.tmp.rrd").write_bytes(b"left by a killed run")
+    (tmp_path / f".flat_line.rrd.{os.getppid()}-def456.tmp.rrd").write_bytes(b"a live writer's")
+    code, _, err = run_main(capsys, monkeypatch, tmp_path, "run", FLAT, *SHORT)
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f".flat_line.rrd.{os.getppid()}-def456.tmp.rrd", "flat_line.rrd"]
