@@ -183,7 +183,7 @@ def test_the_controller_sees_a_copy_and_its_prints_stay_out_of_json_stdout(tmp_p
     np.testing.assert_array_equal(logs[1][0], logs[0][0])
     np.testing.assert_array_equal(logs[1][1], logs[0][1])
 
-    sc = faulty_scenario(tmp_path, "print('controller says hi', k)")
+    sc = faulty_scenario(tmp_path, "print('controller says hi', k)\nimport sys\nsys.stdout.close()")
     text = (tmp_path / "faulty.py").read_text().replace("        self.k = 0\n", "        self.k = 0\n        print('built')\n")
     (tmp_path / "faulty.py").write_text("print('imported')\n" + text)
     monkeypatch.delitem(sys.modules, "faulty", raising=False)

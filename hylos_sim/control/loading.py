@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import importlib.machinery
+import io
 import os
 import re
 import sys
@@ -85,6 +86,26 @@ def check_trusted(name: str, source: str, trusted: bool) -> None:
                           f"and run its code; give {TRUST_FLAG} if you trust this recording")
 
 
+class _ToStderr(io.TextIOBase):
+    """What a controller sees as ``sys.stdout``: its text goes to standard error (standard output
+    may hold ``--json -``), and closing it closes nothing of the run's."""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        pass
+
+
+CONTROLLER_STDOUT = _ToStderr()
+
+
 _SEARCH_DIRS: set[str] = set()  # the folders _import appended to sys.path
 _FROM_FOLDER: dict[tuple[str, str], Any] = {}  # (module, folder) -> the module imported from that folder
 
@@ -140,7 +161,7 @@ def load_controller_class(name: str, source: str = "", search_dir: str | Path | 
         raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
     module_name, attr = name.split(":")
     try:
-        with contextlib.redirect_stdout(sys.stderr):  # what its import prints is not the command's output (--json -)
+        with contextlib.redirect_stdout(CONTROLLER_STDOUT):  # what its import prints is not the command's output (--json -)
             obj: Any = _import(module_name, search_dir)
     except KeyboardInterrupt:
         raise
@@ -165,7 +186,7 @@ def build_controller(cfg: ControllerConfig, context_args: dict, source: str = ""
         cls = load_controller_class(cfg.cls, source, cfg.search_path or base_dir)
     context = ControllerContext(options=cfg.context_options(cls, source), **context_args)
     try:
-        with contextlib.redirect_stdout(sys.stderr):  # as its step() (Simulation._control)
+        with contextlib.redirect_stdout(CONTROLLER_STDOUT):  # as its step() (Simulation._control)
             return cls(context)
     except ConfigError:
         raise

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from ..config import to_dict
-from ..control.loading import build_controller, class_name, describe
+from ..control.loading import CONTROLLER_STDOUT, build_controller, class_name, describe
 from ..control.ports import ControllerOutputError, NonFiniteTargets, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
@@ -309,11 +309,11 @@ class Simulation:
         The controller is handed a copy of the measurement (its arrays are new each tick: a shallow
         copy), so what the tick log keeps is what the sensors gave, whatever the controller does to
         its own. Its standard output goes to standard error while it runs (``--json -`` holds the
-        JSON alone). Anything it raises but Ctrl-C (a BaseException such as GeneratorExit or
+        JSON alone), and closing it closes nothing. Anything it raises but Ctrl-C (a BaseException such as GeneratorExit or
         SystemExit, an exception whose message cannot be read) stops the run as a ControllerError.
         """
         stdout = sys.stdout
-        sys.stdout = sys.stderr
+        sys.stdout = CONTROLLER_STDOUT
         try:
             return as_output(self.controller.step(copy.copy(meas)), self._controller_name)
         except NonFiniteTargets as exc:
