@@ -30,15 +30,33 @@ def exit_code(exc: BaseException) -> int:
     return getattr(exc, "exit_code", EXIT_SIGINT)
 
 
+RECEIVED: list[int] = []  # every SIGINT, SIGTERM and SIGHUP the handlers of install() took, in order
+
+
 def _raise_terminated(signum, frame):
+    RECEIVED.append(signum)
     raise Terminated(signum)
+
+
+def _raise_interrupt(signum, frame):
+    RECEIVED.append(signum)
+    raise KeyboardInterrupt
+
+
+def interrupt_since(n: int) -> KeyboardInterrupt | None:
+    """The interrupt to raise again if a signal came after ``len(RECEIVED)`` was ``n`` (library code
+    that catches every Exception may have turned it into another error: Rerun's reader does)."""
+    if len(RECEIVED) <= n:
+        return None
+    signum = RECEIVED[-1]
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
 
 
 def install() -> None:
     """SIGTERM and SIGHUP raise :class:`Terminated` in the main thread (SIGINT raises KeyboardInterrupt)."""
     if threading.current_thread() is not threading.main_thread():
         return
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, _raise_interrupt)  # as Python's default_int_handler, and noted
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _raise_terminated)
 

@@ -657,3 +657,30 @@ def test_temporary_files_of_a_killed_writer_are_removed_by_the_next_run(tmp_path
     code, _, err = run_main(capsys, monkeypatch, tmp_path, "run", FLAT, *SHORT)
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == [f".flat_line.rrd.{os.getppid()}-def456.tmp.rrd", "flat_line.rrd"]
+
+
+@pytest.mark.parametrize("signalled", [True, False])
+def test_a_failed_read_of_a_recording_is_not_called_a_foreign_file(tmp_path, monkeypatch, signalled):
+    """Rerun's reader turns a Ctrl-C inside a query into a RuntimeError (DataFusion not available):
+    that read said "not a hylos-sim recording" of a valid file. A signal taken meanwhile is raised
+    again; a failure without one is a failed read, said so."""
+    import signal
+
+    from hylos_sim import signals
+    from hylos_sim.record.readback import RecordingError, RecordingReader
+
+    class Query:
+        def filter_contents(self, entities):
+            if signalled:
+                signals.RECEIVED.append(signal.SIGINT)  # as the CLI's handler notes it
+            raise RuntimeError("DataFusion context not available")
+
+    monkeypatch.setattr(signals, "RECEIVED", [])
+    reader = RecordingReader(tmp_path / "a.rrd")
+    reader._signals, reader._dataset = 0, Query()
+    if signalled:
+        with pytest.raises(KeyboardInterrupt):
+            reader._static_text("/meta/scenario")
+    else:
+        with pytest.raises(RecordingError, match="/meta/scenario could not be read .RuntimeError: DataFusion"):
+            reader._static_text("/meta/scenario")

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import HylosError
 from ..files import atomic_path, pyplot
+from ..signals import interrupt_since
 from ..sim.metrics import max_or_nan, rms_or_nan
 
 INSPECT_METRICS = ("pitch_error_max_deg", "pitch_error_rms_deg", "roll_error_max_deg", "roll_error_rms_deg",
@@ -71,6 +72,9 @@ class RecordingReader:
     def __enter__(self) -> "RecordingReader":
         import rerun as rr
 
+        from ..signals import RECEIVED
+
+        self._signals = len(RECEIVED)
         self.has_footer = verify_file(self.path)
         self._server = rr.server.Server(host="127.0.0.1", datasets={"run": [str(self.path.resolve())]})
         self._server.__enter__()
@@ -156,8 +160,12 @@ class RecordingReader:
     def _static_text(self, entity: str) -> str | None:
         try:
             table = self._dataset.filter_contents([entity]).reader(index=None).to_arrow_table()
-        except Exception:
-            return None
+        except Exception as exc:  # an entity that is not there gives an empty table: this is a failed read
+            interrupt = interrupt_since(self._signals)  # a Ctrl-C inside the query (Rerun turns it into a
+            if interrupt is not None:  # RuntimeError): the interrupt, not "not a hylos-sim recording"
+                raise interrupt from None
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            raise RecordingError(self.path, f"its {entity} could not be read ({type(exc).__name__}: {first})") from None
         col = f"{entity}:TextDocument:text"
         if col not in table.column_names or table.num_rows == 0:
             return None
