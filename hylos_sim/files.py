@@ -313,15 +313,15 @@ def check_name(name, source: str, key: str = "name") -> str:
 _LOCKS: dict[str, int] = {}  # folder -> the descriptor holding its lock, for the life of the process
 
 
-def lock_folder(folder: str | Path, what: str = "--out") -> None:
+def lock_folder(folder: str | Path, what: str = "--out") -> bool:
     """Take the lock of an output folder (``flock`` on the folder itself: no file is left in it),
-    held until the process ends; another process holding it is a one-line OutputError. Taken
-    again by this process, it is a no-op."""
+    held until :func:`unlock_folder` or the process ends; another process holding it is a one-line
+    OutputError. Returns False when this process holds it already (a no-op)."""
     import fcntl
 
     key = os.path.realpath(folder)
     if key in _LOCKS:
-        return
+        return False
     fd = os.open(key, os.O_RDONLY | os.O_DIRECTORY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -329,4 +329,11 @@ def lock_folder(folder: str | Path, what: str = "--out") -> None:
         os.close(fd)
         raise OutputError(what, folder, "another sweep is writing into this folder: wait for it, or give another --out") from None
     _LOCKS[key] = fd
+    return True
+
+
+def unlock_folder(folder: str | Path) -> None:
+    fd = _LOCKS.pop(os.path.realpath(folder), None)
+    if fd is not None:
+        os.close(fd)  # the lock goes with its descriptor
 

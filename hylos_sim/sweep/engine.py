@@ -42,7 +42,7 @@ import numpy as np
 from ..config import field as cfield
 from ..config import load_config, read_toml
 from ..errors import ConfigError, HylosError
-from ..files import atomic_path, check_name, lock_folder, pyplot, read_regular
+from ..files import atomic_path, check_name, lock_folder, pyplot, read_regular, unlock_folder
 from .runs import failed_row, run_id, run_one  # noqa: F401 (run_one: part of this module's interface)
 
 GRID_SPECS = ("range", "linspace")
@@ -429,11 +429,19 @@ class SweepRun:
     def execute(self, executor: Executor, progress: Callable[[int, int, dict], None] | None = None,
                 batch: int | None = None, nthread: int | None = None) -> list[dict]:
         """Run the points not yet done, in lock-step batches (:mod:`.batches`): ``batch`` runs a
-        batch (default: :func:`.batches.plan` for this machine), ``nthread`` physics threads each."""
+        batch (default: :func:`.batches.plan` for this machine), ``nthread`` physics threads each.
+        The output folder is locked meanwhile (:func:`hylos_sim.files.lock_folder`)."""
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        locked = lock_folder(self.out_dir)  # two sweeps into one folder ran every run twice
+        try:
+            return self._execute(executor, progress, batch, nthread)
+        finally:
+            if locked:  # taken here (the CLI takes it for the whole command)
+                unlock_folder(self.out_dir)
+
+    def _execute(self, executor, progress, batch, nthread) -> list[dict]:
         from . import batches
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        lock_folder(self.out_dir)  # two sweeps into one folder ran every run twice
         points = self.sweep.points()
         finished = self.done()
         todo = [p for p in points if run_id(p) not in finished]
