@@ -33,7 +33,29 @@ def entry() -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     except (ImportError, ValueError):
         pass
+    _leave_stray_threads(code)
     return code
+
+
+def _leave_stray_threads(code: int) -> None:
+    """A thread that is not a daemon and still runs (a controller's, left behind) would hold the
+    exit for ever, Python joining it: say so and exit without it (every output is closed by now)."""
+    threading = sys.modules.get("threading")
+    if threading is None:
+        return
+    stray = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if not stray:
+        return
+    import os
+
+    print(f"hylos-sim: warning: {len(stray)} thread(s) still running ({', '.join(t.name for t in stray)}), "
+          "started by the controller: not waited for", file=sys.stderr)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":

@@ -115,6 +115,8 @@ def cmd_run(args) -> int:
                     [("the scenario", sc.source), ("--from-rrd", args.from_rrd), *input_files(sc)])
     _check_viewer(args)
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
+    # where the user meant it, whatever folder a controller moves the process to
+    json_path = Path(args.json if args.json in (None, "-") else os.path.abspath(args.json)) if args.json else None
     controller = "" if sc.controller.is_paper else f", controller {sc.controller.cls}"
     if not args.quiet:
         print(f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.label}', "
@@ -136,7 +138,7 @@ def cmd_run(args) -> int:
     if args.json:
         from .report import run_report
 
-        _write_json(Path(args.json), run_report(sc, out))
+        _write_json(json_path, run_report(sc, out))
     if out.error is not None:
         print(f"hylos-sim: {out.error}", file=sys.stderr)
         return out.exit_code

@@ -684,3 +684,27 @@ def test_a_failed_read_of_a_recording_is_not_called_a_foreign_file(tmp_path, mon
     else:
         with pytest.raises(RecordingError, match="/meta/scenario could not be read .RuntimeError: DataFusion"):
             reader._static_text("/meta/scenario")
+
+
+@pytest.mark.parametrize("body,words", [
+    ("if k == 0:\n    import threading\n    threading.Thread(target=threading.Event().wait, name='left-behind').start()",
+     "left-behind"),
+    ("if k == 0:\n    os.chdir(os.path.dirname(os.getcwd()))", ""),
+], ids=["a thread left running", "the working folder moved"])
+def test_a_controller_that_leaves_a_thread_or_moves_the_folder(tmp_path, body, words):
+    """A non-daemon thread left running held the exit for ever; a controller that changed the working
+    folder sent --json (written after the run) to another folder. The run ends, its outputs where asked."""
+    import json
+    import subprocess
+
+    from test_faults import faulty_scenario
+
+    work = tmp_path / "work"
+    work.mkdir()
+    sc = faulty_scenario(work, body)
+    r = subprocess.run([sys.executable, "-m", "hylos_sim", "run", sc, "--quiet", "--json", "m.json", "--rrd", "r.rrd"],
+                       cwd=work, capture_output=True, text=True, timeout=90)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert words in r.stderr
+    assert json.loads((work / "m.json").read_text())["status"] == "complete" and (work / "r.rrd").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
