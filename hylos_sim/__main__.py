@@ -49,7 +49,7 @@ def _leave_stray_threads(code: int) -> None:
     import os
 
     print(f"hylos-sim: warning: {len(stray)} thread(s) still running ({', '.join(t.name for t in stray)}), "
-          "started by the controller: not waited for", file=sys.stderr)
+          "(a controller's, say): not waited for", file=sys.stderr)
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
