@@ -74,17 +74,46 @@ def format_metrics(metrics: dict[str, float], failures=()) -> str:
     return "\n".join(rows)
 
 
+def real_time(simulated: float, wall: float) -> str:
+    """The real-time factor with sensible digits: ``12x``, ``3.4x``, ``0.58x``, ``0.0061x``."""
+    rtf = simulated / max(wall, 1e-9)
+    return f"{rtf:.0f}x" if rtf >= 9.95 else f"{rtf:.1f}x" if rtf >= 0.995 else f"{rtf:.2g}x"
+
+
 def _progress(sim, state: dict) -> None:
     now = time.perf_counter()
     if now - state["last"] < PROGRESS_EVERY:
         return
     state["last"] = now
     total = sim.scenario.run.duration
-    rtf = sim.time / max(now - state["start"], 1e-9)
-    print(f"  t = {sim.time:6.1f} / {total:.1f} s  ({100 * sim.time / total:3.0f} %, {rtf:.0f}x real time)", file=sys.stderr, flush=True)
+    print(f"  t = {sim.time:6.1f} / {total:.1f} s  ({100 * sim.time / total:3.0f} %, "
+          f"{real_time(sim.time, now - state['start'])} real time)", file=sys.stderr, flush=True)
+
+
+def banner(sc) -> str:
+    """The run's first line: what runs where, naming the controller (and, for the paper's, whether
+    its posture control is on: a key only it has)."""
+    posture = f", posture control {'on' if sc.controller.posture else 'off'}" if sc.controller.is_paper else ""
+    return (f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.label}', "
+            f"controller {sc.controller.cls}{posture}")
+
+
+def quiet_line(sc, out) -> str:
+    """``--quiet``'s one line for a run that ended normally: its status and the bounds it broke."""
+    bounds = len(sc.bounds.max) + len(sc.bounds.min)
+    failures = out.failures
+    if failures:
+        held = f"{len(failures)} of {bounds} bound(s) broken: " + "; ".join(map(str, failures))
+    else:
+        held = f"all {bounds} bound(s) held" if bounds else "no bounds"
+    return f"{sc.name}: {out.status} ({out.result.metrics['sim_time_s']:.1f} s), {held}"
 
 
 def cmd_run(args) -> int:
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_run)
     from .sim.run import run_scenario
     from .sim.simulation import Simulation
 
@@ -101,7 +130,8 @@ def cmd_run(args) -> int:
     from .scenario import input_files
 
     sc = sim.scenario
-    rrd = None if args.no_rrd else Path(args.rrd or f"{sc.name}.rrd")
+    # a video alone writes no recording: filming never replaces <name>.rrd unless --rrd asks for one
+    rrd = None if args.no_rrd or (args.video and not args.rrd) else Path(args.rrd or f"{sc.name}.rrd")
     if rrd is not None and args.from_rrd and rrd.resolve() == Path(args.from_rrd).resolve():
         rrd = rrd.with_name(f"{rrd.stem}-rerun.rrd")  # never write over the recording being replayed
     # every output is checked before the run: a run's results are never lost to a bad path after it
@@ -117,30 +147,32 @@ def cmd_run(args) -> int:
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
     # where the user meant it, whatever folder a controller moves the process to
     json_path = Path(args.json if args.json in (None, "-") else os.path.abspath(args.json)) if args.json else None
-    controller = "" if sc.controller.is_paper else f", controller {sc.controller.cls}"
     if not args.quiet:
-        print(f"hylos-sim: {sc.name}: {sc.run.duration:g} s on terrain '{sc.terrain.label}', "
-              f"posture control {'on' if sc.controller.posture else 'off'}{controller}", file=sys.stderr)
+        print(banner(sc), file=sys.stderr)
     state = {"start": time.perf_counter(), "last": time.perf_counter()}
     out = run_scenario(sim, rrd=rrd, spawn=args.spawn, connect=args.connect, video=args.video,
                        on_tick=None if args.quiet else (lambda s: _progress(s, state)))
+    if out.error is not None:  # why the run stopped: the first line after the progress, before any metric
+        print(f"hylos-sim: {out.error}", file=sys.stderr, flush=True)
     metrics, failures = out.result.metrics, out.failures
-    wall = out.wall
-    print(f"\n{sc.name}: {metrics['sim_time_s']:.1f} s simulated in {wall:.1f} s ({metrics['sim_time_s'] / max(wall, 1e-9):.0f}x real time)",
-          file=report)
-    print(format_metrics(metrics, failures), file=report)
-    if failures:
-        print(f"{len(failures)} bound(s) broken: " + "; ".join(map(str, failures)), file=report)
-    if out.recording:
-        print(f"recording: {out.recording}", file=report)
-    if out.video:
-        print(f"video: {out.video}", file=report)
+    if args.quiet:  # one line a run: a stopped run's is the one above
+        if out.error is None:
+            print(quiet_line(sc, out), file=report)
+    else:
+        print(f"\n{sc.name}: {metrics['sim_time_s']:.1f} s simulated in {out.wall:.1f} s "
+              f"({real_time(metrics['sim_time_s'], out.wall)} real time)", file=report)
+        print(format_metrics(metrics, failures), file=report)
+        if failures:
+            print(f"{len(failures)} bound(s) broken: " + "; ".join(map(str, failures)), file=report)
+        if out.recording:
+            print(f"recording: {out.recording}", file=report)
+        if out.video:
+            print(f"video: {out.video}", file=report)
     if args.json:
         from .report import run_report
 
         _write_json(json_path, run_report(sc, out))
     if out.error is not None:
-        print(f"hylos-sim: {out.error}", file=sys.stderr)
         return out.exit_code
     if out.output_error is not None:
         print(f"hylos-sim: error: {out.output_error}", file=sys.stderr)
@@ -185,6 +217,10 @@ def cmd_inspect(args) -> int:
     from .report import inspect_report, scenario_differences
     from .scenario import input_files
 
+    if args.serve:
+        from .record.webviewer import serve
+
+        return serve(args, cmd_inspect, recording_of=lambda a: a.recording)
     if args.json:
         check_output(args.json, "--json", streams=True)
     if args.plot:
@@ -265,13 +301,9 @@ def cmd_sweep(args) -> int:
     from .files import check_output
 
     if args.workers is not None:
-        from .machine import cores
-        from .sweep.batches import MAX_WORKERS_PER_CORE
+        from .sweep.batches import check_workers
 
-        limit = MAX_WORKERS_PER_CORE * cores()
-        if not 1 <= args.workers <= limit:
-            raise HylosError(f"--workers {args.workers}: must be between 1 and {limit} ({MAX_WORKERS_PER_CORE} a core "
-                             f"on this machine's {cores()}); for more, start a cluster and give --address")
+        check_workers(args.workers)
     if args.batch is not None and args.batch < 1:
         raise HylosError(f"--batch {args.batch}: must be at least 1")
     spec = sw.load_sweep(sweep_path(args.sweep))
@@ -281,7 +313,7 @@ def cmd_sweep(args) -> int:
     if args.address:
         _probe(args.address, "--address", 8786)
     if args.plot:
-        _check_plot(args.plot)
+        _check_plot(args.plot)  # before the first run, not after the last
     check_output(out / "runs.jsonl", "--out", create_parent=True, devices=False)  # it creates the folder
     from .files import lock_folder
 
@@ -352,10 +384,27 @@ def cmd_sweep(args) -> int:
     written = sw.write_results(rows, out, csv=args.csv)
     print(sw.summarise(rows))
     if args.plot:
-        sw.plot_summary(rows, Path(args.plot))
+        sw.plot_summary(rows, Path(args.plot), spec)
         written.append(Path(args.plot))
     print("results: " + ", ".join(map(str, written)))
     return 1 if (args.check and not all(r["passed"] for r in rows)) else 0
+
+
+def cmd_check(args) -> int:
+    from .check import command
+
+    return command(args)
+
+
+def cmd_check_controller(args) -> int:
+    from .controller_check import check_controller, report
+    from .data import scenario_path
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario_path(args.scenario), _overrides(args.set))
+    text, code = report(*check_controller(args.controller, sc))
+    print(text)
+    return code
 
 
 def _describe(path: Path) -> str:
@@ -373,8 +422,10 @@ def cmd_list(args) -> int:
     from .sim.metrics import METRICS
 
     if args.metrics:
-        for name, (unit, doc) in METRICS.items():
-            print(f"  {name:<24} {unit:<5} {doc}")
+        width, uw = max(map(len, METRICS)), max(len(m.unit) for m in METRICS.values())
+        print(f"  {'metric':<{width}}  {'unit':<{uw}}  better  what it is")
+        for name, (unit, doc, better) in METRICS.items():
+            print(f"  {name:<{width}}  {unit:<{uw}}  {better or '-':<6}  {doc}")
         return 0
     for title, folder in (("scenarios", SCENARIO_DIR), ("terrains", TERRAIN_DIR), ("sweeps", SWEEP_DIR)):
         print(f"{title} ({folder}):")
@@ -403,6 +454,8 @@ TRUST_HELP = ("--from-rrd / --video: build the recording's controller even if it
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .data import DOCS_DIR  # the docs: the checkout's docs/, or the copy a wheel ships
+
     parser = _Parser(prog="hylos-sim", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=_version_line())
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -411,21 +464,25 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--from-rrd", metavar="RUN.rrd", help="run again the scenario a recording carries (same metrics)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key (TOML value syntax); repeatable")
     out = run.add_mutually_exclusive_group()
-    out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd)")
+    out.add_argument("--rrd", metavar="PATH", help="recording to write (default: <scenario>.rrd, none with --video)")
     out.add_argument("--no-rrd", action="store_true", help="write no recording")
     run.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
+    run.add_argument("--serve", action="store_true", help="stream to Rerun's web viewer served here (loopback), until Ctrl-C")
     run.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
-    run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa)")
-    run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON (docs/json.md)")
+    run.add_argument("--video", metavar="OUT.mp4", help="film the run offscreen (a camera following the robot; needs OpenGL: EGL or OSMesa); "
+                     "with --video no recording is written unless --rrd is given")
+    run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON "
+                     f"(the format: {DOCS_DIR / 'json.md'})")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
     run.add_argument(TRUST, action="store_true", help=TRUST_HELP)
-    run.add_argument("--quiet", action="store_true", help="no banner and no progress lines on stderr (the results still go to stdout)")
+    run.add_argument("--quiet", action="store_true", help="print one line: the status and the broken bounds (a stopped run: why, on stderr)")
     run.set_defaults(func=cmd_run)
     ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
     ins.add_argument("recording", help=".rrd file written by hylos-sim run")
     ins.add_argument("--compare", metavar="OTHER.rrd", help="put a second run beside it, with the differences")
-    ins.add_argument("--json", metavar="PATH", help="write the summary as JSON, in the shape of `run --json` (docs/json.md)")
+    ins.add_argument("--json", metavar="PATH", help=f"write the summary as JSON, in the shape of `run --json` ({DOCS_DIR / 'json.md'})")
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
+    ins.add_argument("--serve", action="store_true", help="show the recording in Rerun's web viewer served here (loopback), until Ctrl-C")
     ins.add_argument("--video", metavar="OUT.mp4", help="film the recorded run (its scenario is run again, the same run bit for bit)")
     ins.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     ins.set_defaults(func=cmd_inspect)
@@ -437,20 +494,41 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--batch", type=int, metavar="N", help="runs a worker steps in lock-step (default: from cores and memory)")
     sw.add_argument("--csv", action="store_true", help="also write results.csv")
     sw.add_argument("--rrd", action="store_true", help="write each run's recording into <out>/rrd/")
-    sw.add_argument("--plot", metavar="OUT.png", help="draw the spread of the errors (needs matplotlib)")
+    sw.add_argument("--plot", metavar="OUT.png", help="draw each bounded metric against each varied key, the bounds drawn (needs matplotlib)")
     sw.add_argument("--fresh", action="store_true", help="forget finished runs instead of resuming")
     sw.add_argument("--retry-failed", action="store_true", help="on resume, run again the runs that failed "
                     "(lost runs and runs made by other code or inputs are always run again)")
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
+    ck = sub.add_parser("check", help="scenarios over seeds against their gates, for CI: a table, JUnit XML, a baseline (docs/gates.md)")
+    ck.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario files, shipped names or folders (default: every shipped scenario)")
+    ck.add_argument("--seeds", type=int, metavar="N", help="seeds per scenario (default: its bounds.seeds.count, or 1)")
+    ck.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key in every scenario (TOML value syntax); repeatable")
+    base = ck.add_mutually_exclusive_group()
+    base.add_argument("--baseline", metavar="FILE", help="compare seed by seed with a baseline; exit 1 on a significant regression")
+    base.add_argument("--save-baseline", metavar="FILE", help="write the per-seed metrics, the versions and the scenarios as a baseline")
+    ck.add_argument("--junit", metavar="FILE", help="write JUnit XML: a testcase per scenario and gate")
+    ck.add_argument("--markdown", metavar="FILE", help="write a summary for a CI page")
+    ck.add_argument("--json", metavar="FILE", help="write the results machine-readably (docs/gates.md)")
+    ck.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    ck.add_argument("--out", metavar="DIR", default="check-results", help="folder for the recordings of the failing and worst runs (default: check-results)")
+    ck.add_argument("--no-rrd", action="store_true", help="keep no recordings")
+    ck.add_argument("--quiet", action="store_true", help="no banner and no progress line")
+    ck.set_defaults(func=cmd_check)
+    cc = sub.add_parser("check-controller", help="check a controller against the port: output shape, finite, deterministic, "
+                        "inputs untouched, step time (exit 0 all passed, 1 a check failed)")
+    cc.add_argument("controller", metavar="module:Class", help="the controller class, found on the Python path, beside the scenario or in the working folder")
+    cc.add_argument("--scenario", default="flat_line", help="the scenario whose context it is built with and whose run gives the recorded measurements (default: flat_line)")
+    cc.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (TOML value syntax); repeatable")
+    cc.set_defaults(func=cmd_check_controller)
     ls = sub.add_parser("list", help="list scenarios, terrains and sweeps")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(func=cmd_list)
     return parser
 
 
-SIMULATING = ("run", "inspect", "sweep")  # the commands that load MuJoCo
+SIMULATING = ("run", "inspect", "sweep", "check", "check-controller")  # the commands that load MuJoCo
 
 
 def _import_mujoco_without_opengl() -> None:
@@ -522,8 +600,9 @@ def _check_distinct(outputs: list[tuple[str, Any]], inputs: list[tuple[str, Any]
 
 def _check_plot(path: str) -> None:
     """--plot: writable, and a suffix matplotlib writes (checked before the run or the sweep, not after)."""
-    from .files import check_output
+    from .files import check_output, need_matplotlib
 
+    need_matplotlib(f"--plot {path}")
     check_output(path, "--plot")
     if Path(path).suffix.lower() not in (".png", ".pdf", ".svg"):
         raise HylosError(f"--plot {path}: the plot is written as .png, .pdf or .svg (got {Path(path).suffix or 'no suffix'!r})")

@@ -324,8 +324,9 @@ def deaf_viewer():
 
 @pytest.mark.parametrize("stop", ["run to its end", "Ctrl-C during the run", "SIGTERM during the run"])
 def test_a_viewer_that_never_reads_does_not_hold_the_run(tmp_path, deaf_viewer, stop):
-    """--connect to a peer that accepts and never reads: the run ends (Rerun's disconnect used to wait
-    forever, deaf to Ctrl-C and SIGTERM), with a valid recording file and one warning."""
+    """--connect to a peer that accepts and never reads: the command ends (Rerun's disconnect, and
+    its set_sinks once the layout outgrew the socket's buffers, waited for ever, deaf to Ctrl-C and
+    SIGTERM): refused before the run in one line, or run with a valid recording and one warning."""
     import signal
     import subprocess
 
@@ -335,19 +336,27 @@ def test_a_viewer_that_never_reads_does_not_hold_the_run(tmp_path, deaf_viewer, 
     child = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", FLAT, "--set", f"run.duration={duration}",
                               "--rrd", "a.rrd", "--connect", deaf_viewer], cwd=tmp_path, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_works)
+    seen = []
     try:
         if stop != "run to its end":
             for line in child.stderr:  # a progress line: the run is streaming to the viewer
+                seen.append(line)
                 if line.startswith("  t = "):
                     break
             child.send_signal(signal.SIGINT if stop.startswith("Ctrl-C") else signal.SIGTERM)
         out, err = child.communicate(timeout=90)
+        err = "".join(seen) + err
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
+    assert "Traceback" not in err
+    if child.returncode == 2:  # the stream's start (its layout) not taken: refused before the run, in one line
+        assert "--connect rerun+http://127.0.0.1:" in err and "the viewer does not take the stream" in err, err
+        assert sorted(p.name for p in tmp_path.iterdir()) == []  # no temporary left
+        return
     assert child.returncode == {"run to its end": 0, "Ctrl-C during the run": 130}.get(stop, 143), err
-    assert "Traceback" not in err and "the viewer did not take the recording" in err
+    assert "the viewer did not take the recording" in err
     assert "recording: a.rrd" in out and (tmp_path / "a.rrd").stat().st_size > 1000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.rrd"]  # no temporary left
 

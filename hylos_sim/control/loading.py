@@ -1,13 +1,14 @@
 """The scenario's ``[controller]`` table, and building the controller it names.
 
 ``controller.class = "package.module:Name"`` names the controller; the module is imported by
-name, from the Python path and then the scenario's own folder (``controller.search_path``
-overrides that folder). Importing a module runs its code: a controller named by a scenario is
-code the scenario runs, so a scenario is trusted as a script is. A *received* recording is not:
-``run --from-rrd`` and ``inspect --video`` build only the built-in controllers
-(:data:`BUILTIN_CONTROLLERS`) unless ``--trust-controller`` is given (:func:`check_trusted`), and
-search no recorded folder then. The default is the paper's controller, whose keys sit in
-``[controller]`` itself; any other controller gets the ``[controller.options]`` table.
+name, from the Python path, then the scenario's own folder (``controller.search_path``
+overrides that folder), then the working folder. Importing a module runs its code: a controller
+named by a scenario is code the scenario runs, so a scenario is trusted as a script is. A
+*received* recording is not: ``run --from-rrd`` and ``inspect --video`` build only the built-in
+controllers (:data:`BUILTIN_CONTROLLERS`) unless ``--trust-controller`` is given
+(:func:`check_trusted`), and search no recorded folder then. The default is the paper's
+controller, whose keys sit in ``[controller]`` itself; any other controller gets the
+``[controller.options]`` table.
 """
 
 from __future__ import annotations
@@ -143,6 +144,16 @@ def _import(module_name: str, search_dir: str | Path | None):
     return module
 
 
+def _folder_of(module_name: str, search_dir: str | Path | None) -> str | Path | None:
+    """The folder a module is imported from after the Python path: ``search_dir`` if it holds it,
+    else the working folder if that does (else ``search_dir``, for the error)."""
+    top = module_name.split(".")[0]
+    for folder in (search_dir, Path.cwd()):
+        if folder is not None and importlib.machinery.PathFinder.find_spec(top, [str(folder)]) is not None:
+            return folder
+    return search_dir
+
+
 def _append(folder: str) -> None:
     if folder not in sys.path:
         sys.path.append(folder)
@@ -152,17 +163,18 @@ def _append(folder: str) -> None:
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
     """Import the controller class ``package.module:Name``; a one-line :class:`ConfigError` if it cannot be used.
 
-    The module is looked for on the Python path, then in ``search_dir`` (appended to the path),
-    one module per folder (:func:`_import`).
+    The module is looked for on the Python path, then in ``search_dir``, then in the working
+    folder, one module per folder (:func:`_import`).
     """
     if name == PAPER_CLASS:
         return PaperController
     if not _NAME.fullmatch(name):
         raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
     module_name, attr = name.split(":")
+    folder = _folder_of(module_name, search_dir)  # the scenario's folder, else the working folder
     try:
         with contextlib.redirect_stdout(CONTROLLER_STDOUT):  # what its import prints is not the command's output (--json -)
-            obj: Any = _import(module_name, search_dir)
+            obj: Any = _import(module_name, folder)
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # the user's module failed to import (or exited): say why, in one line

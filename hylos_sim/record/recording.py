@@ -82,7 +82,12 @@ class Recorder:
         if connect:
             sinks.append(rr.GrpcSink(connect))
         try:
-            self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene))
+            blueprint = default_blueprint(scenario.recording.scene, log)
+            if self.network:  # Rerun sends the blueprint to the viewer here and waits for it without a bound
+                self._bounded(lambda: self.rec.set_sinks(*sinks, default_blueprint=blueprint),
+                              *(("--connect", connect) if connect else ("--spawn", "(a new viewer)")))
+            else:
+                self.rec.set_sinks(*sinks, default_blueprint=blueprint)
         except RuntimeError as exc:  # the file sink writes its header at once: a full disk, a device that refuses it
             if self.tmp is None:
                 raise
@@ -144,6 +149,30 @@ class Recorder:
                 return self.path
             finally:
                 self.abort()
+
+    def _bounded(self, call, what: str, where: str) -> None:
+        """``call()`` on a thread of its own, waited for at most :data:`NETWORK_FLUSH_TIMEOUT` (Ctrl-C
+        and SIGTERM end the wait): a viewer that accepts and never reads held ``set_sinks`` for ever."""
+        box: dict = {}
+
+        def run() -> None:
+            try:
+                call()
+            except BaseException as exc:  # raised again below, in the caller's thread
+                box["error"] = exc
+            box["done"] = True
+
+        worker = threading.Thread(target=run, name="hylos-sim viewer connect", daemon=True)
+        worker.start()
+        deadline = time.monotonic() + NETWORK_FLUSH_TIMEOUT
+        while worker.is_alive() and time.monotonic() < deadline:
+            worker.join(0.05)
+        if "done" not in box:
+            rr.unregister_shutdown()  # Rerun's exit hook would wait for this stream as long again
+            raise OutputError(what, where, f"the viewer does not take the stream (nothing taken in "
+                              f"{NETWORK_FLUSH_TIMEOUT:g} s); nothing was run")
+        if "error" in box:
+            raise box["error"]
 
     def _log_end(self, status: str) -> None:
         """The end-of-run record, logged after every sample was flushed: a file that holds it holds
