@@ -196,6 +196,11 @@ def _scenario_from_recording(path: Path, overrides: dict, trusted: bool = False)
         data = apply_overrides(data, overrides, f"{path} (--set)")
     ctl = data.get("controller") if isinstance(data, dict) else None
     check_trusted(ctl.get("class", PAPER_CLASS) if isinstance(ctl, dict) else PAPER_CLASS, str(path), trusted)
+    terrain = data.get("terrain") if isinstance(data, dict) else None
+    named = terrain.get("name") if isinstance(terrain, dict) else None
+    if isinstance(named, str) and Path(named).is_absolute():  # a recording inlines its terrain: a path here is planted
+        raise ConfigError(str(path), "terrain.name", f"is a path ({named!r}): a recording's terrain is inlined; "
+                          "a received one names no file to read")
     return scenario_from_dict(data, str(path))
 
 

@@ -125,9 +125,9 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
         return data
     if not isinstance(name, str):
         raise ConfigError(source, "terrain.name", f"must be a string (got {name!r})")
-    if Path(name).is_absolute() or ".." in Path(name).parts or "\\" in name:  # a name, looked up in known folders only
+    if ".." in Path(name).parts or "\\" in name:  # looked up beside the scenario and in terrains/, or an absolute path
         raise ConfigError(source, "terrain.name", f"must name a terrain beside the scenario or in {TERRAIN_DIR}, "
-                          f"without an absolute path or '..' (got {name!r}); a heightmap anywhere: terrain.file")
+                          f"or be an absolute path, without '..' (got {name!r})")
     path = terrain_definition(name, base_dir)
     if path is None:
         raise ConfigError(source, "terrain.name", f"no terrain definition {name!r} in {TERRAIN_DIR}")

@@ -104,22 +104,32 @@ def test_a_trusted_recording_runs_its_controller(tmp_path, capsys, monkeypatch, 
     assert (tmp_path / "ran.txt").read_text() == "ran"
 
 
-TERRAIN_NAMES = ["{abs}", "../elsewhere/t", "../elsewhere/t.toml", "sub/../../elsewhere/t"]
+TERRAIN_NAMES = ["../elsewhere/t", "../elsewhere/t.toml", "sub/../../elsewhere/t"]
 
 
 @pytest.mark.parametrize("name", TERRAIN_NAMES)
 def test_a_terrain_name_resolves_inside_the_known_folders(tmp_path, capsys, monkeypatch, name):
-    """A name is looked up beside the scenario and in terrains/; an absolute path or '..' is refused
-    (each of these names a real terrain definition that the old loader read)."""
+    """A name is looked up beside the scenario and in terrains/ (an absolute path is a path given
+    explicitly); '..' is refused (each of these names a real terrain definition the old loader read)."""
     (tmp_path / "elsewhere").mkdir()
     (tmp_path / "elsewhere" / "t.toml").write_text('kind = "flat"\n')
     work = tmp_path / "work"
     (work / "sub").mkdir(parents=True)
     (work / "s.toml").write_text(FLAT.read_text())
-    name = name.format(abs=tmp_path / "elsewhere" / "t.toml")
     before = snapshot(tmp_path)
     code, _, err = run_main(capsys, monkeypatch, work, "run", "s.toml", "--no-rrd", *SHORT, "--set", f'terrain.name="{name}"')
     assert_fault(code, err, 2, before, tmp_path, "terrain.name", "'..'")
+
+
+def test_a_received_recording_names_no_terrain_file(tmp_path, capsys, monkeypatch):
+    """A recording's terrain is inlined: an absolute terrain.name in one was planted; it is refused."""
+    (tmp_path / "t.toml").write_text('kind = "flat"\n')
+    data = flat_as_run()
+    data["terrain"] = {"name": str(tmp_path / "t.toml")}
+    meta_recording(tmp_path / "got.rrd", data)
+    before = snapshot(tmp_path)
+    code, _, err = run_main(capsys, monkeypatch, tmp_path, "run", "--from-rrd", "got.rrd", "--no-rrd", "--quiet")
+    assert_fault(code, err, 2, before, tmp_path, "got.rrd: terrain.name", "is a path")
 
 
 # --- item 6: the controller sandbox ----------------------------------------------------------------
@@ -523,7 +533,7 @@ def whole_recording(tmp_path_factory):
 
 
 @pytest.mark.parametrize("command", ["inspect", "run --from-rrd"])
-@pytest.mark.parametrize("percent", [5, 12, 30, 45, 50, 70, 80])
+@pytest.mark.parametrize("percent", [5, 12, 30, 45, 50, 60, 70])
 def test_a_recording_cut_short_is_reported_as_cut_short(tmp_path, capsys, monkeypatch, whole_recording, percent, command):
     """A file cut at a fraction of its length: inspect says it is cut short and how much is there,
     --from-rrd refuses it; neither calls it complete or "not a hylos-sim recording" (they did at
@@ -717,3 +727,10 @@ def test_a_controller_that_leaves_a_thread_or_moves_the_folder(tmp_path, body, w
     assert words in r.stderr
     assert json.loads((work / "m.json").read_text())["status"] == "complete" and (work / "r.rrd").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
+
+
+def test_a_recording_cut_only_of_its_footer_is_read_whole_and_said_so(tmp_path, capsys, monkeypatch, whole_recording):
+    """The end-of-run record comes after every sample: a file cut after it lost only Rerun's index."""
+    (tmp_path / "cut.rrd").write_bytes(whole_recording[: len(whole_recording) * 97 // 100])
+    code, out, err = run_main(capsys, monkeypatch, tmp_path, "inspect", "cut.rrd")
+    assert code == 0 and "(complete, 2.0 of 2 s)" in out and "no Rerun footer" in out, err

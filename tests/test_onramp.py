@@ -132,7 +132,7 @@ def test_a_module_in_the_working_folder_is_found_without_pythonpath(tmp_path):
     assert r.returncode == 0, r.stderr
     assert Path(json.loads((work / "a.json").read_text())["as_run"]["controller"]["search_path"]) == work.resolve()
     other.mkdir()  # the recording says where the module was found: a replay from elsewhere finds it
-    r = cli("run", "--from-rrd", work / "a.rrd", "--no-rrd", "--quiet", cwd=other, flags=("-P",))
+    r = cli("run", "--from-rrd", work / "a.rrd", "--no-rrd", "--quiet", "--trust-controller", cwd=other, flags=("-P",))
     assert r.returncode == 0, r.stderr
     r = cli("run", sc, "--no-rrd", "--quiet", cwd=other, flags=("-P",))
     assert r.returncode == 2 and "cannot import module 'onramp_cwd_ctl'" in r.stderr

@@ -124,18 +124,10 @@ class ControllerOutputError(ValueError):
     """A controller returned something that is not (4, 4) finite targets."""
 
 
-class NonFiniteTargets(ControllerOutputError):
-    """(4, 4) targets with a NaN or an infinity in them; ``output``: the :class:`ControlOutput`."""
-
-    def __init__(self, message: str, output: "ControlOutput"):
-        super().__init__(message)
-        self.output = output
-
-
 def as_output(result: Any, name: str = "controller") -> ControlOutput:
     """A controller's return value as a :class:`ControlOutput`, its targets a (4, 4) float array.
 
-    Raises :class:`ControllerOutputError` when the targets do not have that shape or are not finite.
+    Raises :class:`ControllerOutputError` when the targets do not have that shape.
     """
     if not isinstance(result, ControlOutput):
         if hasattr(result, "targets"):
@@ -145,9 +137,5 @@ def as_output(result: Any, name: str = "controller") -> ControlOutput:
     targets = np.asarray(result.targets, dtype=float)
     if targets.shape != TARGET_SHAPE:
         raise ControllerOutputError(f"{name}.step returned targets of shape {targets.shape}, expected {TARGET_SHAPE}")
-    if not np.isfinite(targets).all():  # a NaN or an infinite speed is the controller's fault, not the plant's
-        bad = targets[~np.isfinite(targets)][0]
-        result.targets = targets
-        raise NonFiniteTargets(f"{name}.step returned a target that is not finite ({bad})", result)
     result.targets = targets
     return result

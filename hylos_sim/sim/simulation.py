@@ -24,7 +24,7 @@ import numpy as np
 
 from ..config import to_dict
 from ..control.loading import CONTROLLER_STDOUT, build_controller, class_name, describe
-from ..control.ports import ControllerOutputError, NonFiniteTargets, as_output
+from ..control.ports import ControllerOutputError, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
 from ..plant.sampling import SENSORS_OFF, ProbeReader, tick_segments
@@ -315,12 +315,7 @@ class Simulation:
         stdout = sys.stdout
         sys.stdout = CONTROLLER_STDOUT
         try:
-            return as_output(self.controller.step(copy.copy(meas)), self._controller_name)
-        except NonFiniteTargets as exc:
-            d = self.data
-            if np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all():
-                raise ControllerError(str(exc), t) from None
-            return exc.output  # the state is not finite (the plant's fault): MuJoCo's warning stops the tick
+            out = as_output(self.controller.step(copy.copy(meas)), self._controller_name)
         except ControllerOutputError as exc:
             raise ControllerError(str(exc), t) from None
         except KeyboardInterrupt:
@@ -331,6 +326,12 @@ class Simulation:
             raise ControllerError(f"the controller raised {describe(exc)}{where}", t) from exc
         finally:
             sys.stdout = stdout
+        if not np.isfinite(out.targets).all():  # a NaN or an infinite speed: the controller's fault, not the plant's
+            d = self.data
+            if np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all():  # (a state gone NaN: MuJoCo's warning says so)
+                bad = out.targets[~np.isfinite(out.targets)][0]
+                raise ControllerError(f"{self._controller_name}.step returned a target that is not finite ({bad})", t)
+        return out
 
     def flush_ticks(self) -> None:
         """Write the tick log's waiting rows; diagnostics it cannot keep stop the run as a ControllerError."""
