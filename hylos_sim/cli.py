@@ -119,7 +119,7 @@ def cmd_run(args) -> int:
 
     overrides = _overrides(args.set)
     if args.from_rrd:
-        sim = Simulation(_scenario_from_recording(Path(args.from_rrd), overrides))
+        sim = Simulation(_scenario_from_recording(Path(args.from_rrd), overrides, args.trust_controller))
     elif args.scenario:
         from .data import scenario_path
 
@@ -127,6 +127,7 @@ def cmd_run(args) -> int:
     else:
         raise ConfigError("hylos-sim run", "SCENARIO", "give a scenario file or --from-rrd RUN.rrd")
     from .files import check_output
+    from .scenario import input_files
 
     sc = sim.scenario
     # a video alone writes no recording: filming never replaces <name>.rrd unless --rrd asks for one
@@ -137,13 +138,15 @@ def cmd_run(args) -> int:
     if rrd is not None:
         check_output(rrd, "--rrd")
     if args.json:
-        check_output(args.json, "--json")
+        check_output(args.json, "--json", streams=True)
     if args.video:
-        check_output(args.video, "--video")
+        check_output(args.video, "--video", devices=False)
     _check_distinct([("--rrd", rrd), ("--json", args.json), ("--video", args.video)],
-                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd)])
+                    [("the scenario", sc.source), ("--from-rrd", args.from_rrd), *input_files(sc)])
     _check_viewer(args)
     report = sys.stderr if args.json == "-" else sys.stdout  # --json -: stdout holds the JSON alone
+    # where the user meant it, whatever folder a controller moves the process to
+    json_path = Path(args.json if args.json in (None, "-") else os.path.abspath(args.json)) if args.json else None
     if not args.quiet:
         print(banner(sc), file=sys.stderr)
     state = {"start": time.perf_counter(), "last": time.perf_counter()}
@@ -168,7 +171,7 @@ def cmd_run(args) -> int:
     if args.json:
         from .report import run_report
 
-        _write_json(Path(args.json), run_report(sc, out))
+        _write_json(json_path, run_report(sc, out))
     if out.error is not None:
         return out.exit_code
     if out.output_error is not None:
@@ -177,15 +180,27 @@ def cmd_run(args) -> int:
     return 1 if (args.check and failures) else 0
 
 
-def _scenario_from_recording(path: Path, overrides: dict):
+def _scenario_from_recording(path: Path, overrides: dict, trusted: bool = False):
+    """The scenario a recording carries; a controller that is not built in only when ``trusted``."""
     from .config import apply_overrides
+    from .control.loading import PAPER_CLASS, check_trusted
     from .record.readback import RecordingReader
     from .scenario import scenario_from_dict
 
     with RecordingReader(path) as rec:
         data = rec.scenario
+        cut = rec.cut_short(("/posture/pitch/true",))  # a run again of a cut recording would not be the run it holds
+    if cut is not None:
+        raise HylosError(f"{path}: {cut}: it is not replayed")
     if overrides:
         data = apply_overrides(data, overrides, f"{path} (--set)")
+    ctl = data.get("controller") if isinstance(data, dict) else None
+    check_trusted(ctl.get("class", PAPER_CLASS) if isinstance(ctl, dict) else PAPER_CLASS, str(path), trusted)
+    terrain = data.get("terrain") if isinstance(data, dict) else None
+    named = terrain.get("name") if isinstance(terrain, dict) else None
+    if isinstance(named, str) and Path(named).is_absolute():  # a recording inlines its terrain: a path here is planted
+        raise ConfigError(str(path), "terrain.name", f"is a path ({named!r}): a recording's terrain is inlined; "
+                          "a received one names no file to read")
     return scenario_from_dict(data, str(path))
 
 
@@ -194,31 +209,34 @@ def _print_summary(info: dict) -> None:
     if info["description"]:
         print(f"  {info['description']}")
     print("  versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()))
+    if not info["footer"] and not info["cut_short"]:  # the end-of-run record is written after every sample
+        print("  no Rerun footer (cut after its end-of-run record, or saved by a viewer): its run is whole")
     print("  metrics recomputed from the recorded traces:")
     print(format_metrics(info["metrics"]))
 
 
 def cmd_inspect(args) -> int:
-    from .files import check_output, need_matplotlib
+    from .files import check_output
     from .record.readback import RecordingReader, plot, summary
 
     from .report import inspect_report, scenario_differences
+    from .scenario import input_files
 
     if args.serve:
         from .record.webviewer import serve
 
         return serve(args, cmd_inspect, recording_of=lambda a: a.recording)
     if args.json:
-        check_output(args.json, "--json")
+        check_output(args.json, "--json", streams=True)
     if args.plot:
-        need_matplotlib(f"--plot {args.plot}")
-        check_output(args.plot, "--plot")
-        if Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
-            raise HylosError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg (got {Path(args.plot).suffix or 'no suffix'!r})")
+        _check_plot(args.plot)
     if args.video:
-        check_output(args.video, "--video")
+        check_output(args.video, "--video", devices=False)
+    # --video runs the recorded scenario again: its controller is refused now, not after the summary
+    replay = _scenario_from_recording(Path(args.recording), {}, args.trust_controller) if args.video else None
     _check_distinct([("--json", args.json), ("--plot", args.plot), ("--video", args.video)],
-                    [("the recording", args.recording), ("--compare", args.compare)])
+                    [("the recording", args.recording), ("--compare", args.compare),
+                     *(input_files(replay) if replay is not None else [])])
     with RecordingReader(args.recording) as rec:
         info = summary(rec)
         out = inspect_report(info, rec.scenario)
@@ -252,12 +270,15 @@ def cmd_inspect(args) -> int:
         from .sim.run import run_scenario
         from .sim.simulation import Simulation
 
-        filmed = run_scenario(Simulation(_scenario_from_recording(Path(args.recording), {})), video=args.video)
+        filmed = run_scenario(Simulation(replay), video=args.video)
         print(f"video: {filmed.video} (the recorded scenario run again{', ' + filmed.status if filmed.error else ''})")
     if args.json:
         from .report import finite_or_none
 
         _write_json(Path(args.json), finite_or_none(out))
+    if info["cut_short"]:  # reported above with what is there; not a recording to pass as complete
+        print(f"hylos-sim: error: {info['file']}: {info['cut_short']}: the metrics above are of what is there", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -274,11 +295,15 @@ def _bar(done: int, total: int, failed: int, start: float) -> str:
     return f"\r  [{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs, {failed} not passing, ETA {eta:4.0f} s"
 
 
+REDO = {"lost": "lost (a worker or the scheduler died)", "failed": "failed (--retry-failed)",
+        "stale": "stale (made by another scenario, controller code or versions)"}
+
+
 def cmd_sweep(args) -> int:
     from . import sweep as sw
 
     from .data import sweep_path
-    from .files import check_output, need_matplotlib
+    from .files import check_output
 
     if args.workers is not None:
         from .sweep.batches import check_workers
@@ -293,22 +318,32 @@ def cmd_sweep(args) -> int:
     if args.address:
         _probe(args.address, "--address", 8786)
     if args.plot:
-        need_matplotlib(f"--plot {args.plot}")  # before the first run, not after the last
-        check_output(args.plot, "--plot")
-    check_output(out / "runs.jsonl", "--out", create_parent=True)  # it creates the folder
+        _check_plot(args.plot)  # before the first run, not after the last
+    check_output(out / "runs.jsonl", "--out", create_parent=True, devices=False)  # it creates the folder
+    from .files import lock_folder
+
+    lock_folder(out)  # before anything in it is read or removed: one sweep a folder
     # the results' files, checked now rather than after the runs
     check_output(out / "results.parquet", "--out")
     if args.csv:
         check_output(out / "results.csv", "--csv")
+    from .scenario import input_files, load_scenario
+
+    _check_distinct([("--plot", args.plot), ("--out", out / "runs.jsonl"), ("--out", out / "results.parquet"),
+                     ("--csv", out / "results.csv" if args.csv else None)],
+                    [("the sweep", spec.source), ("its scenario", spec.scenario), *input_files(load_scenario(spec.scenario, spec.fixed))])
     if args.rrd and (out / "rrd").exists() and not (out / "rrd").is_dir():
         raise HylosError(f"--rrd: {out / 'rrd'} is a file, not a folder for the recordings")
     if args.fresh and (out / "runs.jsonl").exists():
         (out / "runs.jsonl").unlink()
-    runner = sw.SweepRun(spec, out, rrd=args.rrd)
+    runner = sw.SweepRun(spec, out, rrd=args.rrd, retry_failed=args.retry_failed)
     points = spec.points()
     total = len(points)
     finished = runner.done()  # one pass over runs.jsonl
     already = sum(1 for p in points if sw.run_id(p) in finished)
+    if runner.redo:
+        print(f"hylos-sim: {runner.log_path}: finished runs done again: " + ", ".join(
+            f"{n} {REDO[why]}" for why, n in sorted(runner.redo.items())), file=sys.stderr)
     if runner.skipped:
         n, why = runner.skipped[0]
         print(f"hylos-sim: warning: {runner.log_path}: skipped {len(runner.skipped)} line(s) that are not runs "
@@ -347,6 +382,10 @@ def cmd_sweep(args) -> int:
         close(abort=interrupted)  # interrupted: the running batches are stopped, not waited for
     if not args.quiet and tty:
         print(file=sys.stderr)
+    lost = sum(1 for r in rows if r.get("lost"))
+    if lost:
+        print(f"hylos-sim: warning: {lost} run(s) were lost (a worker or the scheduler died): run the sweep again "
+              f"to do them", file=sys.stderr)
     written = sw.write_results(rows, out, csv=args.csv)
     print(sw.summarise(rows))
     if args.plot:
@@ -414,6 +453,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+TRUST = "--trust-controller"  # control.loading.TRUST_FLAG (not imported here: --help stays light)
+TRUST_HELP = ("--from-rrd / --video: build the recording's controller even if it is not built in "
+              "(importing its module runs its code: only for recordings you trust)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .data import DOCS_DIR  # the docs: the checkout's docs/, or the copy a wheel ships
 
@@ -435,6 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", metavar="PATH", help="write metrics, units, bounds, versions, the scenario as run and the status as JSON "
                      f"(the format: {DOCS_DIR / 'json.md'})")
     run.add_argument("--check", action="store_true", help="exit 1 when a [bounds] entry is broken")
+    run.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     run.add_argument("--quiet", action="store_true", help="print one line: the status and the broken bounds (a stopped run: why, on stderr)")
     run.set_defaults(func=cmd_run)
     ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
@@ -444,6 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--plot", metavar="OUT.png", help="draw pitch and roll against the ground slope (needs matplotlib)")
     ins.add_argument("--serve", action="store_true", help="show the recording in Rerun's web viewer served here (loopback), until Ctrl-C")
     ins.add_argument("--video", metavar="OUT.mp4", help="film the recorded run (its scenario is run again, the same run bit for bit)")
+    ins.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     ins.set_defaults(func=cmd_inspect)
     sw = sub.add_parser("sweep", help="run a parameter sweep in lock-step batches (local processes, or Dask with --address); one results table")
     sw.add_argument("sweep", help="sweep TOML file, or a shipped sweep's name (see `hylos-sim list`)")
@@ -455,6 +501,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--rrd", action="store_true", help="write each run's recording into <out>/rrd/")
     sw.add_argument("--plot", metavar="OUT.png", help="draw each bounded metric against each varied key, the bounds drawn (needs matplotlib)")
     sw.add_argument("--fresh", action="store_true", help="forget finished runs instead of resuming")
+    sw.add_argument("--retry-failed", action="store_true", help="on resume, run again the runs that failed "
+                    "(lost runs and runs made by other code or inputs are always run again)")
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
@@ -553,6 +601,16 @@ def _check_distinct(outputs: list[tuple[str, Any]], inputs: list[tuple[str, Any]
             input_ = other in dict(inputs)
             raise HylosError(f"{flag} {path}: the same file as {other}" + ("; it would be overwritten" if input_ else ""))
         seen[key] = flag
+
+
+def _check_plot(path: str) -> None:
+    """--plot: writable, and a suffix matplotlib writes (checked before the run or the sweep, not after)."""
+    from .files import check_output, need_matplotlib
+
+    need_matplotlib(f"--plot {path}")
+    check_output(path, "--plot")
+    if Path(path).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise HylosError(f"--plot {path}: the plot is written as .png, .pdf or .svg (got {Path(path).suffix or 'no suffix'!r})")
 
 
 def _refuse_empty(args) -> None:

@@ -10,7 +10,9 @@ from __future__ import annotations
 import contextvars
 import copy
 import dataclasses
+import datetime
 import functools
+import re
 import tomllib
 import types
 import typing
@@ -153,7 +155,7 @@ def load_config(cls, data: Any, source: str, prefix: str = ""):
     """
     if not isinstance(data, dict):
         raise ConfigError(source, prefix, f"must be a table (got {data!r})")
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)  # cached: get_type_hints was a quarter of a sweep's pre-check
     fields = {table_key(f): f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -181,20 +183,73 @@ def load_config(cls, data: Any, source: str, prefix: str = ""):
     return obj
 
 
+MAX_TOML_BYTES = 4 << 20  # a scenario, terrain or sweep file larger than this is refused (read no further)
+MAX_DEPTH = 32  # tables and arrays nested deeper than this are refused (Python's recursion has a limit)
+
+
 def read_toml(path: Path) -> dict:
-    """Read a TOML file; a missing or malformed file is a ConfigError naming it."""
+    """Read a TOML file; a missing, malformed, oversized or not regular file is a ConfigError naming it."""
+    from .files import read_regular
+
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        raw = read_regular(path, MAX_TOML_BYTES)
     except FileNotFoundError:
         raise ConfigError(str(path), "", "no such file") from None
     except IsADirectoryError:
         raise ConfigError(str(path), "", "is a directory, not a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(path), "", f"not valid TOML: {exc}") from None
+    except ValueError as exc:  # a device, a FIFO, too large
+        raise ConfigError(str(path), "", f"{exc}: a TOML file is read from a regular file of at most "
+                          f"{MAX_TOML_BYTES >> 20} MiB") from None
+    key = (str(path), raw)
+    if key in _PARSED:  # a sweep's pre-check reads the same files once a point: parsed once
+        return copy.deepcopy(_PARSED[key])  # the caller's to change
+    try:
+        data = parse_toml(raw.decode("utf-8"), str(path), "")
     except UnicodeDecodeError:
         raise ConfigError(str(path), "", "not a text file") from None
+    if len(raw) <= 1 << 16:  # small files only: the cache holds at most 32 x 64 KiB
+        if len(_PARSED) >= 32:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = copy.deepcopy(data)
+    return data
+
+
+_PARSED: dict[tuple[str, bytes], dict] = {}  # read_toml's: (file, its bytes) -> its table
+
+
+def parse_toml(text: str, source: str, key: str) -> dict:
+    """``tomllib.loads`` with its errors, and nesting deeper than MAX_DEPTH, as one ConfigError line."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, key, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        data = None
+    if data is None or _depth(data) > MAX_DEPTH:
+        raise ConfigError(source, key, f"nested more than {MAX_DEPTH} deep (tables or arrays)")
+    return data
+
+
+def _depth(v, level: int = 0) -> int:
+    """How deep tables and arrays nest in ``v`` (stops counting past MAX_DEPTH)."""
+    if level > MAX_DEPTH or not isinstance(v, (dict, list)):
+        return level
+    items = v.values() if isinstance(v, dict) else v
+    return max((_depth(x, level + 1) for x in items), default=level + 1)
+
+
+def check_plain(data, source: str, key: str = "") -> None:
+    """Refuse what a recording could not write back as it was read (a scenario is recorded as TOML
+    and JSON): TOML dates and times, anywhere (an option's value included). One ConfigError line."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            check_plain(v, source, f"{key}.{k}" if key else k)
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            check_plain(v, source, f"{key}[{i}]")
+    elif isinstance(data, (datetime.date, datetime.time)):  # datetime is a date
+        raise ConfigError(source, key, f"a TOML date or time ({data.isoformat()}) cannot be recorded: give it as a string")
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -209,6 +264,10 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
+    except RecursionError:
+        value = None
+    if value is None or _depth(value) > MAX_DEPTH - key.count(".") - 1:
+        raise ConfigError("--set", key, f"nested more than {MAX_DEPTH} deep (tables or arrays)")
     return key, value
 
 
@@ -253,17 +312,32 @@ def _plain(v):
     return v
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_ESCAPES = {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r", "\b": "\\b", "\f": "\\f"}
+
+
+def _toml_string(v: str) -> str:
+    """A TOML basic string: every control character escaped (TOML forbids them raw), so any text
+    comes back as it was."""
+    return '"' + "".join(_ESCAPES.get(c) or (f"\\u{ord(c):04x}" if ord(c) < 32 or ord(c) == 127 else c) for c in v) + '"'
+
+
+def _toml_key(k: str) -> str:
+    """A key as TOML reads it back: bare when it may be, quoted otherwise (``"a.b"``, ``"k = 1 #"``, ``""``)."""
+    return k if _BARE_KEY.fullmatch(k) else _toml_string(k)
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        return _toml_string(v)
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
 
 
@@ -272,13 +346,13 @@ def dumps_toml(data: dict, _table: str = "") -> str:
     scalars = {k: v for k, v in data.items() if not (isinstance(v, dict) and v)}
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and v}
     blocks = []
-    lines = [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
+    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars.items()]
     if _table and lines:
         lines.insert(0, f"[{_table}]")
     if lines:
         blocks.append("\n".join(lines))
     for k, v in tables.items():
-        blocks.append(dumps_toml(v, f"{_table}.{k}" if _table else k))
+        blocks.append(dumps_toml(v, f"{_table}.{_toml_key(k)}" if _table else _toml_key(k)))
     return "\n\n".join(b for b in blocks if b)
 
 

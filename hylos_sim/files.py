@@ -4,9 +4,12 @@
   directory, a path below a file, a missing or unwritable folder.
 * :func:`atomic_path` writes a regular file through a unique temporary file beside it, moved over
   the target only when the block succeeds and removed on every failure (and on Ctrl-C). A symlink
-  is written through (its target is replaced, the link stays); a device node or a FIFO
-  (``/dev/stdout``, ``/dev/null``) is written into directly. Two writers of one file never share
-  a temporary file: the last to finish wins, and the file is always one of theirs, whole.
+  is written through (its target is replaced, the link stays); a device node (``/dev/null``) is
+  written into directly, never replaced. Two writers of one file never share a temporary file:
+  the last to finish wins, and the file is always one of theirs, whole.
+* Standard output (``-``) and FIFOs are for text written in one go (``--json``): a FIFO is
+  opened without waiting, so one that no process reads is an error, not a hang
+  (:func:`open_fifo`). Other outputs refuse both, and sockets are refused everywhere.
 """
 
 from __future__ import annotations
@@ -31,13 +34,88 @@ class OutputError(HylosError):
         super().__init__(f"{what} {path}: {message}")
 
 
-def _special(path: Path) -> bool:
-    """An existing target that is not a regular file (device node, FIFO, socket): written into directly."""
+def special_kind(path: str | Path) -> str | None:
+    """What an existing output that is not a regular file or a folder is: ``"device"`` (a character
+    or block device such as ``/dev/null``), ``"FIFO"`` (a named or anonymous pipe), ``"socket"``;
+    None for a regular file, a folder or nothing. The path is stat'ed as given (symlinks followed
+    by the system: ``/dev/stdout`` on a pipe is a FIFO)."""
     try:
         mode = os.stat(path).st_mode
     except OSError:
-        return False
-    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
+        return None
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "device"
+    return "FIFO" if stat.S_ISFIFO(mode) else "socket"
+
+
+def _special(path: Path) -> bool:
+    """An existing target that is not a regular file (device node, FIFO, socket): never replaced."""
+    return special_kind(path) is not None
+
+
+_HELD_FIFOS: dict[str, int] = {}  # FIFO -> the write end check_output opened (and keeps open for the write)
+
+
+def _fifo_key(path: str | Path) -> str:
+    st = os.stat(path)
+    return f"{st.st_dev}:{st.st_ino}"
+
+
+def _fifo_fd(path: str | Path, what: str) -> int:
+    """The write end of a FIFO, opened without waiting for a reader (blocking again once open): no
+    reader is a one-line OutputError (a plain open would block until one came, deaf to Ctrl-C)."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:
+            raise OutputError(what, path, "is a FIFO that no process reads: start its reader first") from None
+        raise OutputError(what, path, _explain(exc)) from None
+    os.set_blocking(fd, True)
+    return fd
+
+
+def open_fifo(path: str | Path, what: str):
+    """The write end of a FIFO as a binary file: the one :func:`check_output` opened and kept (so that
+    its reader saw no end of file meanwhile), else one opened now (:func:`_fifo_fd`)."""
+    fd = _HELD_FIFOS.pop(_fifo_key(path), None)
+    return os.fdopen(_fifo_fd(path, what) if fd is None else fd, "wb")
+
+
+def _check_special(raw: Path, kind: str, what: str, streams: bool, devices: bool) -> None:
+    """An output that is a device, FIFO or socket: written into where that makes sense, else refused."""
+    if kind == "socket":
+        raise OutputError(what, raw, "is a socket: outputs are written to files")
+    if kind == "FIFO":
+        if not streams:
+            raise OutputError(what, raw, "is a FIFO: this output is written to a file (a recording, a video, a table)")
+        key = _fifo_key(raw)
+        if key not in _HELD_FIFOS:  # its reader is there now; held open, it sees no end of file before the write
+            _HELD_FIFOS[key] = _fifo_fd(raw, what)
+        return
+    if not devices:
+        raise OutputError(what, raw, "is a device, not a regular file, which this output needs (a video's "
+                          "index is written at its end, a sweep's log is read back); nothing is written to it")
+    if not os.access(raw, os.W_OK):
+        raise OutputError(what, raw, "is not writable")
+
+
+def read_regular(path: str | Path, limit: int) -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them; an OSError (no such file,
+    permissions) passes, anything else is a ValueError saying why in a few words. A FIFO is opened
+    without waiting for a writer and a device is not read (``/dev/zero`` never ends)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    with os.fdopen(fd, "rb") as fh:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(errno.EISDIR, "is a directory", str(path))
+        if not stat.S_ISREG(mode):
+            raise ValueError(f"is a {special_kind(path) or 'special file'}, not a regular file")
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"is larger than {limit / 2**20:g} MiB")
+    return data
 
 
 def real_target(target: str | Path) -> Path:
@@ -45,23 +123,30 @@ def real_target(target: str | Path) -> Path:
     return Path(os.path.realpath(target))
 
 
-def check_output(target: str | Path, what: str = "output", *, create_parent: bool = False) -> Path:
+def check_output(target: str | Path, what: str = "output", *, create_parent: bool = False,
+                 streams: bool = False, devices: bool = True) -> Path:
     """Refuse ``target`` now if it cannot be written later; returns the path a write lands in.
 
     ``create_parent``: make the missing folders (for outputs inside a folder the tool owns).
+    ``streams``: the output may be standard output (``-``) or a FIFO that a process reads (text
+    written in one go: ``--json``); otherwise both are refused. ``devices``: a device such as
+    ``/dev/null`` is written into (otherwise refused: a video). A device, FIFO or socket is never
+    replaced.
     """
     if str(target) == "":
         raise OutputError(what, "''", "is empty")
     raw = Path(target)
     if str(target) == STDOUT:
+        if not streams:
+            raise OutputError(what, "-", "standard output ('-') takes only --json: give a file name")
+        return raw
+    kind = special_kind(raw)
+    if kind is not None:
+        _check_special(raw, kind, what, streams, devices)
         return raw
     path = real_target(raw)
     if path.is_dir():
         raise OutputError(what, raw, "is a directory")
-    if _special(path):
-        if not os.access(path, os.W_OK):
-            raise OutputError(what, raw, "is not writable")
-        return path
     parent = path.parent
     # walk up to the first part that exists: it must be a folder
     probe = parent
@@ -88,11 +173,43 @@ def check_output(target: str | Path, what: str = "output", *, create_parent: boo
 
 
 def unique_temp(target: Path) -> Path:
-    """A new empty file beside ``target``, named ``.<name>.<random>.tmp<suffix>`` (the suffix kept for
-    writers that infer the format from it)."""
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".tmp{target.suffix}", dir=target.parent)
+    """A new empty file beside ``target``, named ``.<name>.<pid>-<random>.tmp<suffix>`` (the suffix kept
+    for writers that infer the format from it). Those that a writer killed without a chance to
+    clean up left (``kill -9``, SIGQUIT, ``os._exit``) are removed first: :func:`remove_stale_temps`."""
+    remove_stale_temps(target)
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}-", suffix=f".tmp{target.suffix}", dir=target.parent)
     os.close(fd)
     return Path(name)
+
+
+def remove_stale_temps(target: Path) -> list[Path]:
+    """Remove the temporary files of ``target`` whose writer process is gone; returns them."""
+    removed = []
+    prefix = f".{target.name}."
+    try:
+        names = [n for n in os.listdir(target.parent) if n.startswith(prefix) and ".tmp" in n]
+    except OSError:
+        return removed
+    for n in names:
+        pid = n[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        try:
+            os.unlink(target.parent / n)
+            removed.append(target.parent / n)
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def _explain(exc: OSError) -> str:
@@ -110,10 +227,10 @@ def atomic_path(target: str | Path, what: str = "output") -> Iterator[Path]:
     An OSError (disk full, permissions) becomes a one-line :class:`OutputError`.
     """
     raw = Path(target)
-    path = real_target(raw)
-    if _special(path):
-        yield path
+    if _special(raw):  # a device (checked by check_output): written into, never replaced
+        yield raw
         return
+    path = real_target(raw)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = unique_temp(path)
@@ -152,6 +269,10 @@ def write_text(target: str | Path, text: str, what: str = "output") -> None:
     if str(target) == STDOUT:
         sys.stdout.write(text)
         sys.stdout.flush()
+        return
+    if special_kind(target) == "FIFO":  # a reader is waited for by nobody: none, and it is an error
+        with open_fifo(target, what) as fh:
+            fh.write(text.encode())
         return
     with atomic_path(target, what) as tmp:
         with open(tmp, "w") as fh:
@@ -198,3 +319,32 @@ def check_name(name, source: str, key: str = "name") -> str:
     if len(name.encode()) > 200:
         raise ConfigError(source, key, f"is too long for a file name ({len(name.encode())} bytes, at most 200)")
     return name
+
+
+_LOCKS: dict[str, int] = {}  # folder -> the descriptor holding its lock, for the life of the process
+
+
+def lock_folder(folder: str | Path, what: str = "--out") -> bool:
+    """Take the lock of an output folder (``flock`` on the folder itself: no file is left in it),
+    held until :func:`unlock_folder` or the process ends; another process holding it is a one-line
+    OutputError. Returns False when this process holds it already (a no-op)."""
+    import fcntl
+
+    key = os.path.realpath(folder)
+    if key in _LOCKS:
+        return False
+    fd = os.open(key, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise OutputError(what, folder, "another sweep is writing into this folder: wait for it, or give another --out") from None
+    _LOCKS[key] = fd
+    return True
+
+
+def unlock_folder(folder: str | Path) -> None:
+    fd = _LOCKS.pop(os.path.realpath(folder), None)
+    if fd is not None:
+        os.close(fd)  # the lock goes with its descriptor
+

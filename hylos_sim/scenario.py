@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .config import apply_overrides, field, load_config, read_toml, to_dict
+from .config import apply_overrides, check_plain, field, load_config, read_toml, to_dict
 from .control.loading import ControllerConfig, load_controller_class
 from .data import SCENARIO_DIR, TERRAIN_DIR  # noqa: F401 (SCENARIO_DIR: the scenarios' folder, for callers)
 from .errors import ConfigError
@@ -112,6 +112,12 @@ SECTIONS = {"run": RunConfig, "start": StartConfig, "controller": ControllerConf
             "sensors": SensorsConfig, "plant": PlantConfig, "bounds": BoundsConfig, "recording": RecordingConfig}
 
 
+def terrain_definition(name: str, base_dir: Path) -> Path | None:
+    """The file a ``terrain.name`` names: beside the scenario, or in terrains/ (None: no such file)."""
+    candidates = [base_dir / name, TERRAIN_DIR / f"{name}.toml", TERRAIN_DIR / name]
+    return next((p for p in candidates if p.is_file()), None)
+
+
 def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
     """Merge a named terrain definition (``terrain.name``) under the scenario's own keys."""
     name = data.get("name")
@@ -119,8 +125,10 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
         return data
     if not isinstance(name, str):
         raise ConfigError(source, "terrain.name", f"must be a string (got {name!r})")
-    candidates = [base_dir / name, TERRAIN_DIR / f"{name}.toml", TERRAIN_DIR / name]
-    path = next((p for p in candidates if p.is_file()), None)
+    if ".." in Path(name).parts or "\\" in name:  # looked up beside the scenario and in terrains/, or an absolute path
+        raise ConfigError(source, "terrain.name", f"must name a terrain beside the scenario or in {TERRAIN_DIR}, "
+                          f"or be an absolute path, without '..' (got {name!r})")
+    path = terrain_definition(name, base_dir)
     if path is None:
         raise ConfigError(source, "terrain.name", f"no terrain definition {name!r} in {TERRAIN_DIR}")
     named = read_toml(path)
@@ -137,6 +145,7 @@ def _resolve_terrain(data: dict, source: str, base_dir: Path) -> dict:
 def scenario_from_dict(data: dict, source: str) -> Scenario:
     if not isinstance(data, dict):
         raise ConfigError(source, "", "must be a TOML table")
+    check_plain(data, source)  # what the recording cannot write back is refused now, not after the run
     known = {f.name for f in dataclasses.fields(Scenario)} - {"source"}
     for key in data:
         if key not in known:
@@ -250,3 +259,20 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     if overrides:
         data = apply_overrides(data, overrides, f"{path} (--set)")
     return scenario_from_dict(data, str(path))
+
+
+def input_files(sc: Scenario) -> list[tuple[str, Path | None]]:
+    """The files a scenario reads besides its own: its terrain definition, its heightmap and its
+    controller's module, each as (what, path or None). Outputs must not land on them; a sweep's
+    run identity hashes them."""
+    import sys
+
+    named = getattr(sc.terrain, "name", "")
+    found = [("the scenario's terrain definition", terrain_definition(named, sc.base_dir) if named else None),
+             ("the scenario's heightmap", tk.heightmap_path(sc.terrain, sc.base_dir))]
+    if not sc.controller.is_paper:  # imported by the loader already
+        module = sys.modules.get(sc.controller.cls.split(":")[0])
+        file = getattr(module, "__file__", None)
+        found.append(("the scenario's controller module", Path(file) if file else None))
+    return found
+

@@ -2,14 +2,22 @@
 
 ``controller.class = "package.module:Name"`` names the controller; the module is imported by
 name, from the Python path, then the scenario's own folder (``controller.search_path``
-overrides that folder), then the working folder. Nothing is executed from a file path. The default is the paper's
+overrides that folder), then the working folder. Importing a module runs its code: a controller
+named by a scenario is code the scenario runs, so a scenario is trusted as a script is. A
+*received* recording is not: ``run --from-rrd`` and ``inspect --video`` build only the built-in
+controllers (:data:`BUILTIN_CONTROLLERS`) unless ``--trust-controller`` is given
+(:func:`check_trusted`), and search no recorded folder then. The default is the paper's
 controller, whose keys sit in ``[controller]`` itself; any other controller gets the
 ``[controller.options]`` table.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import importlib.machinery
+import io
+import os
 import re
 import sys
 from dataclasses import dataclass
@@ -22,6 +30,8 @@ from .paper import PaperConfig, PaperController, paper_options
 from .ports import ControllerContext
 
 PAPER_CLASS = "hylos_sim.control.paper:PaperController"
+BUILTIN_CONTROLLERS = frozenset({PAPER_CLASS})  # the controllers a received recording may name without --trust-controller
+TRUST_FLAG = "--trust-controller"
 _NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
 
@@ -56,24 +66,119 @@ def class_name(cls: type) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
+def describe(exc: BaseException) -> str:
+    """``Type: message`` of an exception the user's code raised, in one line, even when its
+    ``__str__`` raises or returns something that is not a string."""
+    try:
+        text = str(exc)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as inner:
+        text = f"(its message could not be read: {type(inner).__name__})"
+    text = " ".join(text.split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def check_trusted(name: str, source: str, trusted: bool) -> None:
+    """Refuse a controller a received file names (a recording) unless it is built in or ``trusted``:
+    building it imports its module, which runs its code (issue 23)."""
+    if not trusted and name not in BUILTIN_CONTROLLERS:
+        raise ConfigError(source, "controller.class", f"{name!r} is not a built-in controller: replaying it would import "
+                          f"and run its code; give {TRUST_FLAG} if you trust this recording")
+
+
+class _ToStderr(io.TextIOBase):
+    """What a controller sees as ``sys.stdout``: its text goes to standard error (standard output
+    may hold ``--json -``), and closing it closes nothing of the run's."""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        pass
+
+
+CONTROLLER_STDOUT = _ToStderr()
+
+
+_SEARCH_DIRS: set[str] = set()  # the folders _import appended to sys.path
+_FROM_FOLDER: dict[tuple[str, str], Any] = {}  # (module, folder) -> the module imported from that folder
+
+
+def _import(module_name: str, search_dir: str | Path | None):
+    """The module ``module_name``: from the Python path, else from ``search_dir``, one module per
+    folder. ``sys.modules`` holds one module a name: a sweep varying ``controller.search_path``
+    between two folders with a ``ctl.py`` each ran the first folder's for every row; a module
+    found in a folder is now imported from that folder, and kept per folder."""
+    if search_dir is None:
+        return importlib.import_module(module_name)
+    folder = os.path.realpath(search_dir)
+    key = (module_name, folder)
+    if key in _FROM_FOLDER:  # the name is this folder's module again (for what reads sys.modules)
+        sys.modules[module_name] = _FROM_FOLDER[key]
+        return _FROM_FOLDER[key]
+    top = module_name.split(".")[0]
+    proper = [p for p in sys.path if p not in _SEARCH_DIRS]
+    if (top in sys.builtin_module_names or importlib.machinery.PathFinder.find_spec(top, proper) is not None
+            or importlib.machinery.PathFinder.find_spec(top, [folder]) is None):
+        _append(folder)  # on the Python path (it comes first), or not in the folder: by name
+        return importlib.import_module(module_name)
+    loaded = getattr(sys.modules.get(top), "__file__", None)
+    if loaded is not None and not os.path.realpath(loaded).startswith(folder + os.sep):
+        for name in [n for n in sys.modules if n == top or n.startswith(top + ".")]:
+            del sys.modules[name]  # the same name from another folder: this folder's is imported below
+    saved = list(sys.path)
+    sys.path.insert(0, folder)
+    try:
+        module = importlib.import_module(module_name)
+    finally:
+        sys.path[:] = saved
+        _append(folder)
+    _FROM_FOLDER[key] = module
+    return module
+
+
+def _folder_of(module_name: str, search_dir: str | Path | None) -> str | Path | None:
+    """The folder a module is imported from after the Python path: ``search_dir`` if it holds it,
+    else the working folder if that does (else ``search_dir``, for the error)."""
+    top = module_name.split(".")[0]
+    for folder in (search_dir, Path.cwd()):
+        if folder is not None and importlib.machinery.PathFinder.find_spec(top, [str(folder)]) is not None:
+            return folder
+    return search_dir
+
+
+def _append(folder: str) -> None:
+    if folder not in sys.path:
+        sys.path.append(folder)
+        _SEARCH_DIRS.add(folder)
+
+
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
     """Import the controller class ``package.module:Name``; a one-line :class:`ConfigError` if it cannot be used.
 
     The module is looked for on the Python path, then in ``search_dir``, then in the working
-    folder (both appended to the path).
+    folder, one module per folder (:func:`_import`).
     """
     if name == PAPER_CLASS:
         return PaperController
     if not _NAME.fullmatch(name):
         raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
     module_name, attr = name.split(":")
-    for folder in (search_dir, Path.cwd()):  # after the Python path: the scenario's folder, then the working folder
-        if folder is not None and str(folder) not in sys.path:
-            sys.path.append(str(folder))
+    folder = _folder_of(module_name, search_dir)  # the scenario's folder, else the working folder
     try:
-        obj: Any = importlib.import_module(module_name)
-    except (Exception, SystemExit) as exc:  # the user's module failed to import (or exited): say why, in one line
-        raise ConfigError(source, key, f"cannot import module {module_name!r}: {type(exc).__name__}: {exc}") from None
+        with contextlib.redirect_stdout(CONTROLLER_STDOUT):  # what its import prints is not the command's output (--json -)
+            obj: Any = _import(module_name, folder)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # the user's module failed to import (or exited): say why, in one line
+        raise ConfigError(source, key, f"cannot import module {module_name!r}: {describe(exc)}") from None
     for part in attr.split("."):
         obj = getattr(obj, part, None)
         if obj is None:
@@ -93,8 +198,11 @@ def build_controller(cfg: ControllerConfig, context_args: dict, source: str = ""
         cls = load_controller_class(cfg.cls, source, cfg.search_path or base_dir)
     context = ControllerContext(options=cfg.context_options(cls, source), **context_args)
     try:
-        return cls(context)
+        with contextlib.redirect_stdout(CONTROLLER_STDOUT):  # as its step() (Simulation._control)
+            return cls(context)
     except ConfigError:
         raise
-    except (Exception, SystemExit) as exc:  # a sys.exit() in the user's __init__ is an error, not an exit
-        raise ConfigError(source, "controller", f"{cfg.cls} could not be built: {type(exc).__name__}: {exc}") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # a sys.exit() in the user's __init__ is an error, not an exit
+        raise ConfigError(source, "controller", f"{cfg.cls} could not be built: {describe(exc)}") from None

@@ -2,12 +2,14 @@
 
 The recording carries the scenario as run (TOML, overrides applied, self-contained) at
 ``/meta/scenario``, the software versions at ``/meta/versions``, and, written last,
-``/meta/run_end`` (status and simulated time): a recording without it was cut short. A file sink
+``/meta/run_end`` (status, simulated time, and the number of ground-truth samples each truth series
+holds: ``truth_samples``): a recording without it, or with fewer samples, was cut short. A file sink
 writes a unique temporary file beside ``path`` (``.<name>.<random>.tmp.rrd``), moved over ``path``
 by :meth:`Recorder.close` (removed by :meth:`Recorder.abort`), so an existing recording is never
 left half-written and two runs writing one recording cannot mix. A symlink is written through; a
-device node or FIFO is written into directly. Streams to a viewer are flushed with a timeout
-(:data:`NETWORK_FLUSH_TIMEOUT`): a viewer that does not answer costs that long, never a hang.
+device node is written into directly; a FIFO or a socket is refused. Streams to a viewer are flushed with a timeout
+and a disconnect bounded in time (:data:`NETWORK_FLUSH_TIMEOUT`, :data:`DISCONNECT_TIMEOUT`), cut
+short by Ctrl-C or SIGTERM: a viewer that does not answer costs that long, never a hang.
 What is logged is in :mod:`hylos_sim.record.telemetry`.
 """
 
@@ -15,6 +17,8 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
+import time
 from pathlib import Path
 
 import rerun as rr
@@ -26,7 +30,8 @@ from ..files import OutputError
 from .telemetry import Telemetry
 
 APP_ID = "hylos_sim"
-NETWORK_FLUSH_TIMEOUT = 10.0  # s: the longest a close waits for a viewer
+NETWORK_FLUSH_TIMEOUT = 10.0  # s: the longest a close waits for a viewer to take the data
+DISCONNECT_TIMEOUT = 5.0  # s: then the longest it waits for the viewer's disconnect (Rerun's has no bound)
 FILE_FLUSH_TIMEOUT = 120.0  # s: the longest a close waits for the file (a full disk never lets it finish)
 DISK_FULL_MARGIN = 1 << 20  # bytes: less free space than this after the flush, and the recording is not trusted
 
@@ -42,15 +47,18 @@ class Recorder:
     def __init__(self, log, rrd_path: str | Path | None = None, spawn: bool = False, connect: str | None = None):
         """``log``: the run's log (``Simulation.log``), read at each :meth:`update`."""
         scenario = log.scenario
-        from ..files import _special, real_target, unique_temp
+        from ..files import real_target, special_kind, unique_temp
 
         self.path = Path(rrd_path) if rrd_path else None
         self.network = bool(spawn or connect)
         self.tmp = None
         if self.path is not None:
             target = real_target(self.path)
-            if _special(target):  # /dev/null, a FIFO: written into, nothing to move
-                self.tmp = target
+            kind = special_kind(self.path)
+            if kind not in (None, "device"):  # Rerun's sink would block on a FIFO until a reader comes
+                raise OutputError("--rrd", self.path, f"is a {kind}: a recording is written to a file or a device")
+            if kind == "device":  # /dev/null: written into, nothing to move
+                self.tmp = Path(self.path)
                 self._direct = True
             else:
                 target.parent.mkdir(parents=True, exist_ok=True)
@@ -74,7 +82,12 @@ class Recorder:
         if connect:
             sinks.append(rr.GrpcSink(connect))
         try:
-            self.rec.set_sinks(*sinks, default_blueprint=default_blueprint(scenario.recording.scene, log))
+            blueprint = default_blueprint(scenario.recording.scene, log)
+            if self.network:  # Rerun sends the blueprint to the viewer here and waits for it without a bound
+                self._bounded(lambda: self.rec.set_sinks(*sinks, default_blueprint=blueprint),
+                              *(("--connect", connect) if connect else ("--spawn", "(a new viewer)")))
+            else:
+                self.rec.set_sinks(*sinks, default_blueprint=blueprint)
         except RuntimeError as exc:  # the file sink writes its header at once: a full disk, a device that refuses it
             if self.tmp is None:
                 raise
@@ -103,20 +116,20 @@ class Recorder:
         """
         from ..signals import deferred
 
-        with deferred():
+        with deferred() as signals:
             try:
                 self.telemetry.update()
-                self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.log.time!r}\n'),
-                             static=True)
-                try:
-                    self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT if self.network else FILE_FLUSH_TIMEOUT)
-                except RuntimeError as exc:
-                    why = str(exc).splitlines()[0]
-                    if not self.network:  # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
-                        raise OutputError("--rrd", self.path, f"the recording could not be written ({why}); "
+                if self.network:
+                    self._close_stream(signals, status)
+                else:
+                    try:
+                        self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)  # every sample in the file before the record
+                        self._log_end(status)
+                        self.rec.flush(timeout_sec=FILE_FLUSH_TIMEOUT)
+                    except RuntimeError as exc:  # a full disk: Rerun's writer gives up, or (as seen) never finishes: bounded
+                        raise OutputError("--rrd", self.path, f"the recording could not be written ({str(exc).splitlines()[0]}); "
                                           "the file that was there is kept") from None
-                    print(f"hylos-sim: warning: the viewer did not take the recording: {why}", file=sys.stderr)
-                self.rec.disconnect()
+                    self.rec.disconnect()
                 if self.tmp is None or self._direct:
                     return self.path if self.tmp is not None else None
                 if not self.tmp.exists() or self.tmp.stat().st_size == 0:
@@ -136,6 +149,72 @@ class Recorder:
                 return self.path
             finally:
                 self.abort()
+
+    def _bounded(self, call, what: str, where: str) -> None:
+        """``call()`` on a thread of its own, waited for at most :data:`NETWORK_FLUSH_TIMEOUT` (Ctrl-C
+        and SIGTERM end the wait): a viewer that accepts and never reads held ``set_sinks`` for ever."""
+        box: dict = {}
+
+        def run() -> None:
+            try:
+                call()
+            except BaseException as exc:  # raised again below, in the caller's thread
+                box["error"] = exc
+            box["done"] = True
+
+        worker = threading.Thread(target=run, name="hylos-sim viewer connect", daemon=True)
+        worker.start()
+        deadline = time.monotonic() + NETWORK_FLUSH_TIMEOUT
+        while worker.is_alive() and time.monotonic() < deadline:
+            worker.join(0.05)
+        if "done" not in box:
+            rr.unregister_shutdown()  # Rerun's exit hook would wait for this stream as long again
+            raise OutputError(what, where, f"the viewer does not take the stream (nothing taken in "
+                              f"{NETWORK_FLUSH_TIMEOUT:g} s); nothing was run")
+        if "error" in box:
+            raise box["error"]
+
+    def _log_end(self, status: str) -> None:
+        """The end-of-run record, logged after every sample was flushed: a file that holds it holds
+        the run. ``truth_samples``: what each truth series holds (a reader finding fewer: cut short)."""
+        every = self.telemetry.truth_every
+        samples = (self.log.truth.n + every - 1) // every
+        self.rec.log("/meta/run_end", rr.TextDocument(f'status = "{status}"\nsim_time = {self.log.time!r}\n'
+                                                      f'truth_samples = {samples}\n'), static=True)
+
+    def _close_stream(self, signals: list[int], status: str) -> None:
+        """Flush, log the end-of-run record, flush and disconnect a stream to a viewer, waiting at most
+        2 :data:`NETWORK_FLUSH_TIMEOUT` + :data:`DISCONNECT_TIMEOUT` (11 s + 5 s for a viewer that takes
+        nothing), and not at all once Ctrl-C or SIGTERM came (``signals``: those
+        :func:`.signals.deferred` held). Rerun's disconnect waits for the viewer without a bound (a
+        peer that accepts and never reads held the process forever, deaf to both): it runs on a
+        thread of its own, given up on after that; the file sink's data was flushed by then."""
+        why: list[str] = []
+
+        def close() -> None:
+            try:
+                self.rec.flush(timeout_sec=NETWORK_FLUSH_TIMEOUT)
+            except RuntimeError as exc:
+                why.append(str(exc).splitlines()[0])
+            self._log_end(status)
+            try:
+                self.rec.flush(timeout_sec=1.0 if why else NETWORK_FLUSH_TIMEOUT)
+            except RuntimeError as exc:
+                why.append(str(exc).splitlines()[0])
+            self.rec.disconnect()
+
+        worker = threading.Thread(target=close, name="hylos-sim viewer disconnect", daemon=True)
+        worker.start()
+        deadline = time.monotonic() + 2 * NETWORK_FLUSH_TIMEOUT + DISCONNECT_TIMEOUT
+        while worker.is_alive() and not signals and time.monotonic() < deadline:
+            worker.join(0.05)
+        if worker.is_alive():
+            rr.unregister_shutdown()  # Rerun's exit hook would wait for this stream as long again
+            why.append("interrupted" if signals else "it did not answer")
+            print(f"hylos-sim: warning: the viewer did not take the recording ({'; '.join(why)}): given up on",
+                  file=sys.stderr)
+        elif why:
+            print(f"hylos-sim: warning: the viewer did not take the recording: {why[0]}", file=sys.stderr)
 
     def abort(self) -> None:
         """Remove the temporary file (after a failure; :meth:`close` calls it last)."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import sys
 import traceback
 import time as _time
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ import mujoco
 import numpy as np
 
 from ..config import to_dict
-from ..control.loading import build_controller, class_name
+from ..control.loading import CONTROLLER_STDOUT, build_controller, class_name, describe
 from ..control.ports import ControllerOutputError, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
@@ -279,7 +280,7 @@ class Simulation:
         out = self._control(meas, start)
         try:
             self.ticks.append(meas, out)
-        except ValueError as exc:  # diagnostics the tick log cannot keep: the controller's output is at fault
+        except (ValueError, TypeError) as exc:  # diagnostics the tick log cannot keep: the controller's output is at fault
             raise ControllerError(str(exc), start) from None
         self.targets = out.targets.ravel()
         return True
@@ -303,15 +304,34 @@ class Simulation:
         return True
 
     def _control(self, meas, t: float):
-        """The controller's output for this tick; a controller that raises stops the run."""
+        """The controller's output for this tick; a controller that raises stops the run.
+
+        The controller is handed a copy of the measurement (its arrays are new each tick: a shallow
+        copy), so what the tick log keeps is what the sensors gave, whatever the controller does to
+        its own. Its standard output goes to standard error while it runs (``--json -`` holds the
+        JSON alone), and closing it closes nothing. Anything it raises but Ctrl-C (a BaseException such as GeneratorExit or
+        SystemExit, an exception whose message cannot be read) stops the run as a ControllerError.
+        """
+        stdout = sys.stdout
+        sys.stdout = CONTROLLER_STDOUT
         try:
-            return as_output(self.controller.step(meas), self._controller_name)
+            out = as_output(self.controller.step(copy.copy(meas)), self._controller_name)
         except ControllerOutputError as exc:
             raise ControllerError(str(exc), t) from None
-        except (Exception, SystemExit) as exc:  # sys.exit() in step() stops the run as a raise does
-            where = traceback.extract_tb(exc.__traceback__)[-1]
-            raise ControllerError(f"the controller raised {type(exc).__name__}: {exc} "
-                                  f"({Path(where.filename).name}:{where.lineno})", t) from exc
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # sys.exit() in step() stops the run as a raise does
+            tb = traceback.extract_tb(exc.__traceback__)
+            where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+            raise ControllerError(f"the controller raised {describe(exc)}{where}", t) from exc
+        finally:
+            sys.stdout = stdout
+        if not np.isfinite(out.targets).all():  # a NaN or an infinite speed: the controller's fault, not the plant's
+            d = self.data
+            if np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all():  # (a state gone NaN: MuJoCo's warning says so)
+                bad = out.targets[~np.isfinite(out.targets)][0]
+                raise ControllerError(f"{self._controller_name}.step returned a target that is not finite ({bad})", t)
+        return out
 
     def flush_ticks(self) -> None:
         """Write the tick log's waiting rows; diagnostics it cannot keep stop the run as a ControllerError."""
