@@ -14,7 +14,6 @@ from contextlib import contextmanager
 from typing import Iterator
 
 EXIT_SIGINT = 130
-EXIT_SIGTERM = 143
 
 
 class Terminated(KeyboardInterrupt):

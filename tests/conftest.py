@@ -50,12 +50,17 @@ def set_configuration(m, d, alpha, beta, gamma, quat=(1, 0, 0, 0), pos=(0.0, 0.0
 
 @contextlib.contextmanager
 def dask_executor(workers: int = 1):
-    """An embedded Dask cluster's executor for the duration of a block, shut down after it."""
-    from hylos_sim.sweep import local_executor
+    """An embedded Dask cluster on this machine (single-threaded worker processes, loopback only)
+    for the duration of a block, shut down after it: the executor a sweep's ``--address`` gives."""
+    from distributed import Client, LocalCluster
 
-    ex, close = local_executor(workers)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0", silence_logs=40)  # any free loopback port
+    client = Client(cluster)
+    ex = client.get_executor(pure=False)
     try:
         yield ex
     finally:
         ex.shutdown(wait=False)
-        close()
+        client.close()
+        cluster.close()

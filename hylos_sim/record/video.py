@@ -17,8 +17,9 @@ unique temporary file beside the target, renamed over it only when the video is 
 
 The simulation runs at its own rates; a video plays at a fixed ``fps``. :func:`frame_schedule`
 says how many frames each simulated state gets, so that the video shows simulated time at
-``speed`` times real time; :func:`render_run` uses it on the ground-truth samples (100 Hz by
-default) while the simulation runs.
+``speed`` times real time; :class:`RunFilm` uses it on the ground-truth samples (100 Hz by
+default) while the simulation runs (:func:`hylos_sim.record.film.render_run` films a whole run
+with it).
 """
 
 from __future__ import annotations
@@ -110,15 +111,6 @@ def gl_backend() -> str:
         raise RenderError(f"offscreen rendering with MUJOCO_GL={candidates[0]} failed ({tried}): {INSTALL_HINT}, "
                           f"or unset MUJOCO_GL to try EGL and OSMesa")
     raise RenderError(f"no OpenGL backend for offscreen rendering ({tried}): {INSTALL_HINT}")
-
-
-def gl_available() -> bool:
-    """True when offscreen rendering works here (see :func:`gl_backend`)."""
-    try:
-        gl_backend()
-    except RenderError:
-        return False
-    return True
 
 
 @contextmanager

@@ -4,6 +4,6 @@
 the points into lock-step batches, :mod:`.runs` is one run as a results row.
 """
 
-from .engine import (SweepRun, load_sweep, local_executor, plot_summary, remote_executor, results_table,  # noqa: F401
+from .engine import (SweepRun, load_sweep, plot_summary, remote_executor, results_table,  # noqa: F401
                      summarise, write_results)
 from .runs import run_id, run_one  # noqa: F401

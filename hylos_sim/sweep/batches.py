@@ -37,9 +37,6 @@ class Plan:
     batch: int  # worlds per batch
     nthread: int  # mujoco.batch threads per batch
 
-    def describe(self) -> str:
-        return f"{self.workers} worker(s), batches of up to {self.batch} run(s), {self.nthread} physics thread(s) each"
-
 
 def plan(n_points: int, workers: int | None = None, batch: int | None = None, n_cores: int | None = None,
          memory: int | None = None) -> Plan:

@@ -276,17 +276,6 @@ def _parse_row(line: bytes) -> tuple[dict | None, str]:
     return row, ""
 
 
-def local_executor(workers: int | None = None):
-    """An embedded Dask cluster on this machine: one single-threaded worker process per core."""
-    from distributed import Client, LocalCluster
-
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0", silence_logs=40)  # any free loopback port
-    client = Client(cluster)
-    return client.get_executor(pure=False), lambda: (client.close(), cluster.close())
-
-
 CONNECT_TIMEOUT = 10.0  # s: the longest the connection to a Dask scheduler is waited for
 
 
