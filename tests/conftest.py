@@ -1,5 +1,11 @@
+"""Shared test helpers. No test waits on the clock: a child process is waited on through a line
+it prints (:class:`Lines`), a file, or its exit; a timeout here only keeps a broken test from
+hanging, and is at least 10x what the wait takes on a loaded machine."""
+
 import contextlib
 import signal
+import threading
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -7,6 +13,9 @@ import pytest
 
 from hylos_sim.control.kinematics import LEGS
 from hylos_sim.plant.model import Indices, build_model, robot_params
+from hylos_sim.scenario import SCENARIO_DIR
+
+FLAT = SCENARIO_DIR / "flat_line.toml"
 
 
 def ctrl_c_works() -> None:
@@ -14,6 +23,76 @@ def ctrl_c_works() -> None:
     process holds (a job started in the background has it ignored, and a child inherits that)."""
     signal.pthread_sigmask(signal.SIG_SETMASK, [])
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+class Lines:
+    """A child's text stream read line by line on a thread of its own, so that a test can wait
+    for a line (a readiness message) without a sleep, then take the whole output at the end."""
+
+    def __init__(self, stream):
+        self.lines: list[str] = []
+        self._ended = False
+        self._cond = threading.Condition()
+        self._thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream) -> None:
+        try:
+            for line in stream:
+                with self._cond:
+                    self.lines.append(line)
+                    self._cond.notify_all()
+        finally:
+            with self._cond:
+                self._ended = True
+                self._cond.notify_all()
+
+    def _seen(self, text: str) -> bool:
+        return any(text in line for line in self.lines)
+
+    def wait_for(self, text: str, timeout: float = 120.0) -> bool:
+        """Block until a line containing ``text`` arrives; False when the stream ends first (or
+        after ``timeout`` s, a guard against a hang only)."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._ended or self._seen(text), timeout)
+            return self._seen(text)
+
+    def text(self, timeout: float = 120.0) -> str:
+        """Everything the stream carried, once it has ended (call after the child exited)."""
+        self._thread.join(timeout)
+        with self._cond:
+            return "".join(self.lines)
+
+
+def write_controller(folder: Path, body: str, module: str = "faulty") -> None:
+    """A controller module ``<module>.py`` with class ``Faulty`` whose ``step`` runs ``body`` (tick k)."""
+    (folder / f"{module}.py").write_text(
+        "import os, signal, sys, threading, time\nimport numpy as np\n"
+        "from hylos_sim.control.paper import PaperController\n"
+        "class Faulty:\n"
+        "    def __init__(self, context):\n"
+        "        self.inner = PaperController(context)\n"
+        "        self.k = 0\n"
+        "    def step(self, m):\n"
+        "        k = self.k\n"
+        "        self.k += 1\n"
+        + "".join(f"        {ln}\n" for ln in body.splitlines())
+        + "        return self.inner.step(m)\n")
+
+
+def faulty_scenario(folder: Path, body: str, duration: float = 1.0) -> Path:
+    """flat_line with the controller ``faulty:Faulty`` (the paper's, plus ``body`` at each tick)."""
+    write_controller(folder, body)
+    sc = folder / "faulty_run.toml"
+    text = FLAT.read_text().replace("duration = 20.0", f"duration = {duration}")
+    sc.write_text(text + '\n[controller]\nclass = "faulty:Faulty"\n')
+    return sc
+
+
+# a controller body that stops at tick 5 (t = 0.5 s) until a signal ends the run, saying so on stderr
+HOLD_AT_TICK_5 = ("if k == 5:\n"
+                  "    print('faulty: holding at tick 5', file=sys.stderr, flush=True)\n"
+                  "    time.sleep(600)")
 
 
 @pytest.fixture(scope="session")

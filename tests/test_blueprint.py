@@ -9,9 +9,27 @@ from hylos_sim.sim.simulation import Simulation
 from hylos_sim.scenario import SCENARIO_DIR
 
 
-def test_blueprint_builds_with_and_without_the_scene():
+def views(container):
+    """The views of a blueprint's container, depth first."""
+    if hasattr(container, "kind"):  # a container: Horizontal, Vertical, Tabs
+        for item in container.contents:
+            yield from views(item)
+    else:
+        yield container
+
+
+def test_blueprint_shows_the_3d_view_only_with_the_scene():
     for scene in (True, False):
-        default_blueprint(scene)
+        bp = default_blueprint(scene)
+        found = [(v.class_identifier, v.origin) for v in views(bp.root_container)]
+        assert (("3D", "/world") in found) == scene
+        assert ("2D", "/top") in found
+        series = {v.name: v for v in views(bp.root_container) if v.class_identifier == "TimeSeries"}
+        assert len(series) == 9 and bp.collapse_panels  # each view under a name of its own
+        assert {v.origin for v in series.values()} >= {"/posture/pitch", "/posture/roll", "/joints/wheel_speed", "/steering"}
+        # hip and knee on one scale; the raw joint angles (wheels in the thousands of degrees) in no default view
+        assert series["hip and knee angles (deg)"].contents == ["/joints/hip", "/joints/knee"]
+        assert not any("/joints/angle" in str(v.contents) or v.origin == "/joints/angle" for v in series.values())
 
 
 def test_hip_knee_and_wheel_speed_are_recorded_as_four_series_each(tmp_path):

@@ -23,11 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import FLAT, Lines, faulty_scenario, write_controller  # noqa: F401 (test_faults_hostile imports them from here)
 from hylos_sim.cli import main
 from hylos_sim.errors import ConfigError, HylosError
-from hylos_sim.scenario import SCENARIO_DIR
 
-FLAT = SCENARIO_DIR / "flat_line.toml"
 SHORT = ["--set", "run.duration=1", "--quiet"]
 
 
@@ -85,31 +84,6 @@ def assert_fault(code: int, err: str, expected: int, before: dict, folder: Path,
     assert snapshot(folder) == before  # old outputs byte-identical, no stray files
 
 
-def write_controller(folder: Path, body: str, module: str = "faulty") -> None:
-    """A controller module ``<module>.py`` with class ``Faulty`` whose ``step`` runs ``body`` (tick k)."""
-    (folder / f"{module}.py").write_text(
-        "import os, signal, threading, time\nimport numpy as np\n"
-        "from hylos_sim.control.paper import PaperController\n"
-        "class Faulty:\n"
-        "    def __init__(self, context):\n"
-        "        self.inner = PaperController(context)\n"
-        "        self.k = 0\n"
-        "    def step(self, m):\n"
-        "        k = self.k\n"
-        "        self.k += 1\n"
-        + "".join(f"        {ln}\n" for ln in body.splitlines())
-        + "        return self.inner.step(m)\n")
-
-
-def faulty_scenario(folder: Path, body: str, duration: float = 1.0) -> Path:
-    """flat_line with the controller ``faulty:Faulty`` (the paper's, plus ``body`` at each tick)."""
-    write_controller(folder, body)
-    sc = folder / "faulty_run.toml"
-    text = FLAT.read_text().replace("duration = 20.0", f"duration = {duration}")
-    sc.write_text(text + '\n[controller]\nclass = "faulty:Faulty"\n')
-    return sc
-
-
 @pytest.fixture
 def old_rrd(tmp_path):
     """An old recording in the working folder that a failing run must leave byte-identical."""
@@ -147,6 +121,8 @@ def test_1_no_hang_viewer_scheduler_workers_and_slow_ticks(tmp_path, capsys, mon
         assert_fault(code, err, 2, before, tmp_path, "--workers")
     code, _, err = run_main(capsys, monkeypatch, tmp_path, "sweep", sweep, "--address", f"tcp://127.0.0.1:{port}")
     assert_fault(code, err, 2, before, tmp_path, "--address", "nothing answers")
+    # every case is refused before anything is waited on: 0.2 s in all on a quiet machine, 100x
+    # under this bound; one that waited for a timeout would take PROBE_TIMEOUT (3 s) or more
     assert time.perf_counter() - t0 < 30
 
 
@@ -160,14 +136,27 @@ def test_1_a_scheduler_address_that_is_not_dask_is_given_up_on():
         def log_message(self, *args):
             pass
 
+    import distributed  # noqa: F401 (imported before the wait, not inside it)
+
     server = ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
     server.daemon_threads = True
     threading.Thread(target=server.serve_forever, daemon=True).start()
-    try:
-        t0 = time.perf_counter()
-        with pytest.raises(HylosError, match="no Dask scheduler answered"):
+    got: list[BaseException] = []
+
+    def connect() -> None:
+        try:
             remote_executor(f"tcp://127.0.0.1:{server.server_address[1]}", timeout=1.0)
-        assert time.perf_counter() - t0 < 8
+        except BaseException as exc:
+            got.append(exc)
+
+    try:
+        # remote_executor gives up after timeout + 2 s (3 s); a connection that hangs would not
+        # end at all: the wait is 10x the bound it keeps, and ends as soon as it gives up
+        attempt = threading.Thread(target=connect, daemon=True)
+        attempt.start()
+        attempt.join(10 * (1.0 + 2.0))
+        assert not attempt.is_alive(), "remote_executor did not give up on a server that is not Dask"
+        assert len(got) == 1 and isinstance(got[0], HylosError) and "no Dask scheduler answered" in str(got[0]), got
     finally:
         server.shutdown()
         server.server_close()
@@ -218,7 +207,8 @@ def test_2_runs_that_end_before_their_first_sample(tmp_path, capsys, monkeypatch
 
 
 def test_2_ctrl_c_in_the_first_tick(tmp_path):
-    sc = faulty_scenario(tmp_path, "if k == 0:\n    os.kill(os.getpid(), signal.SIGINT)\n    time.sleep(1)")
+    # the signal raises in the controller at once: the sleep is there only to be interrupted
+    sc = faulty_scenario(tmp_path, "if k == 0:\n    os.kill(os.getpid(), signal.SIGINT)\n    time.sleep(600)")
     r = cli("run", sc, "--quiet", "--rrd", "r.rrd", "--json", "m.json", cwd=tmp_path)
     assert r.returncode == 130, r.stderr
     error_line(r.stderr, "interrupted at t = 0.000 s")
@@ -282,7 +272,7 @@ def test_3_a_full_disk_leaves_the_old_file_and_no_temporary(tmp_path):
 # --- 4. signals ---------------------------------------------------------------------------------
 
 def test_4_sigterm_is_handled_as_ctrl_c(tmp_path):
-    sc = faulty_scenario(tmp_path, "if k == 5:\n    os.kill(os.getpid(), signal.SIGTERM)\n    time.sleep(1)", duration=3.0)
+    sc = faulty_scenario(tmp_path, "if k == 5:\n    os.kill(os.getpid(), signal.SIGTERM)\n    time.sleep(600)", duration=3.0)
     r = cli("run", sc, "--quiet", "--rrd", "r.rrd", cwd=tmp_path)
     assert r.returncode == 143, r.stderr
     error_line(r.stderr, "terminated (SIGTERM) at t = 0.500 s")
@@ -302,7 +292,7 @@ def test_4_a_burst_of_ctrl_c_does_not_abandon_the_clean_up(tmp_path):
             "            os.kill(os.getpid(), signal.SIGINT)\n"
             "            time.sleep(0.01)\n"
             "    threading.Thread(target=burst, daemon=True).start()\n"
-            "    time.sleep(1)")
+            "    time.sleep(600)")  # ended by the burst's first signal, however late the thread starts
     sc = faulty_scenario(tmp_path, body, duration=3.0)
     r = cli("run", sc, "--quiet", "--rrd", "r.rrd", cwd=tmp_path)
     assert r.returncode == 130, r.stderr
@@ -314,16 +304,42 @@ def test_4_a_burst_of_ctrl_c_does_not_abandon_the_clean_up(tmp_path):
     assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
 
 
-def test_4_ctrl_c_during_start_up_prints_no_traceback(tmp_path):
-    for delay in (0.05, 0.2, 0.4):
-        p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", str(FLAT), *SHORT, "--no-rrd"], cwd=tmp_path,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=60)
-        assert "Traceback" not in err, err
-        assert p.returncode in (130, -signal.SIGINT, 0), err
-    assert list(tmp_path.iterdir()) == []
+# Ctrl-C at a given point of the start-up, the same on a fast and a slow machine: the child
+# sends itself SIGINT when it first imports a given module, then runs ``python -m hylos_sim``.
+# (A signal sent after a fixed delay lands anywhere; on a busy machine, while CPython itself
+# still imports ``site``, which no program can handle.)
+INTERRUPT_AT_IMPORT = """
+import os, runpy, signal, sys
+stage = sys.argv.pop(1)
+class InterruptAt:
+    def find_spec(self, name, path=None, target=None):
+        if name == stage:
+            sys.meta_path.remove(self)
+            print(f"test: Ctrl-C at the import of {name}", file=sys.stderr, flush=True)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+sys.meta_path.insert(0, InterruptAt())
+runpy.run_module("hylos_sim", run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.parametrize("stage", [
+    "hylos_sim.cli",  # before main(): __main__'s own handler
+    "hylos_sim.signals",  # main()'s first import, before its handlers are installed
+    "mujoco._enums",  # inside MuJoCo's extension module's own import
+    "hylos_sim.sim.simulation",  # the run command loading the simulation
+    "rerun",  # the recorder, once the simulation is built
+])
+def test_4_ctrl_c_during_start_up_prints_no_traceback(tmp_path, stage):
+    from conftest import ctrl_c_works
+
+    r = subprocess.run([sys.executable, "-c", INTERRUPT_AT_IMPORT, stage, "run", str(FLAT), *SHORT, "--rrd", "r.rrd"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=120, preexec_fn=ctrl_c_works)
+    err = r.stderr.replace(f"test: Ctrl-C at the import of {stage}\n", "", 1)
+    assert err != r.stderr, r.stderr  # the start-up reached that import
+    assert r.returncode == 130, r.stderr
+    assert error_line(err) == "hylos-sim: interrupted"
+    assert r.stdout == "" and list(tmp_path.iterdir()) == []  # no recording, no temporary
 
 
 # --- 5. names are names -------------------------------------------------------------------------
@@ -499,7 +515,9 @@ def test_7_resume_is_linear(tmp_path):
                                 "passed": True, "wall_s": 0.0}) + "\n")
     t0 = time.perf_counter()
     done = SweepRun(spec, out).done()
-    assert len(done) == 20000 and time.perf_counter() - t0 < 5
+    # 0.6 s here (a shared 2-core machine); quadratic, as it once was (2000 rows: 40 s), 20000 rows take
+    # over an hour: the bound sits 100x above the one and 60x below the other
+    assert len(done) == 20000 and time.perf_counter() - t0 < 60
 
 
 def test_7_a_run_that_kills_its_worker_is_recorded_and_the_sweep_goes_on(tmp_path):
@@ -606,34 +624,49 @@ def test_3_a_recording_on_a_full_disk_is_not_moved_over_the_old_one(tmp_path, mo
 
 def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_finished_runs(tmp_path):
     """SIGINT while the workers run: the batches not started are dropped and the running ones
-    stopped, so the CLI exits within seconds (130) instead of computing the rest unseen; the
-    finished runs are in runs.jsonl, and a resume does only the others."""
+    stopped, so the CLI exits (130) instead of computing the rest unseen; the finished runs are
+    in runs.jsonl. Points 0 and 1 finish; every other point's run holds for 600 s at its fifth
+    tick, so a sweep that waited for a running batch, or started the next, would not exit within
+    the 60 s allowed (a stop takes about 1 s)."""
+    (tmp_path / "hold.py").write_text(
+        "import dataclasses, time\nfrom hylos_sim.control.paper import PaperController\n"
+        "class Hold:\n"
+        "    def __init__(self, context):\n"
+        "        self.inner = PaperController(dataclasses.replace(context, options={}))\n"
+        "        self.hold, self.k = context.options['n'] >= 2, 0\n"
+        "    def step(self, m):\n"
+        "        self.k += 1\n"
+        "        if self.hold and self.k == 5:\n"
+        "            time.sleep(600)\n"
+        "        return self.inner.step(m)\n")
+    (tmp_path / "base.toml").write_text(FLAT.read_text() + '\n[controller]\nclass = "hold:Hold"\n')
     spec = tmp_path / "long.toml"
-    spec.write_text(f'[sweep]\nname = "long"\nscenario = "{FLAT}"\nmode = "grid"\n[fixed]\n"run.duration" = 10.0\n'
-                    '[vary]\n"run.seed" = { range = [0, 40] }\n')
+    spec.write_text('[sweep]\nname = "long"\nscenario = "base.toml"\nmode = "grid"\n[fixed]\n"run.duration" = 1.0\n'
+                    '[vary]\n"controller.options.n" = { range = [0, 20] }\n')
     log = tmp_path / "out" / "runs.jsonl"
 
     from conftest import ctrl_c_works
 
+    # --workers 2 --batch 1: the points are handed out in order, so 0 and 1 run first, then two
+    # that hold; the progress line after the second finished run (one a tenth of the runs) says
+    # both are in runs.jsonl
     p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "sweep", str(spec), "--out", str(tmp_path / "out"),
-                          "--workers", "2", "--batch", "1", "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE,
+                          "--workers", "2", "--batch", "1"], cwd=tmp_path, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_works, start_new_session=True)
+    stderr = Lines(p.stderr)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and not (log.exists() and log.read_text().count("\n") >= 2):
-            time.sleep(0.05)
-        assert log.exists(), "no run finished"
+        assert stderr.wait_for(" 2/20 runs"), stderr.text()
         os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: to the CLI and its workers
-        t0 = time.time()
-        out, err = p.communicate(timeout=60)
+        p.wait(timeout=60)
     finally:  # a sweep that outlives the test is not left running
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
-    assert time.time() - t0 < 15.0, err
+            p.wait()
+    err = stderr.text()
     assert p.returncode == 130 and "sweep interrupted" in err and "Traceback" not in err, err
     done = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-    assert 2 <= len(done) < 40 and len({d["run_id"] for d in done}) == len(done)
+    assert sorted(d["overrides"]["controller.options.n"] for d in done) == [0, 1]
+    assert all(d["error"] is None for d in done), done
 
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs Linux's /dev/full")

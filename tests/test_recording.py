@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -126,24 +125,36 @@ def test_foreign_recording_is_refused(tmp_path):
 
 
 def test_ctrl_c_leaves_a_valid_recording_and_the_metrics_so_far(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", str(SCENARIO_DIR / "paper_slopes.toml"),
-                             "--rrd", str(tmp_path / "cut.rrd")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=tmp_path)
-    deadline = time.time() + 120
-    while not list(tmp_path.glob(".cut.rrd.*.tmp.rrd")) and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.5)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    """Ctrl-C from outside while the run is under way (its controller holds at tick 5 and says so):
+    exit 130, the metrics of the 0.5 s simulated, and a valid recording that says it was interrupted."""
+    from conftest import HOLD_AT_TICK_5, Lines, ctrl_c_works, faulty_scenario
+
+    sc = faulty_scenario(tmp_path, HOLD_AT_TICK_5, duration=20.0)
+    proc = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", str(sc), "--rrd", str(tmp_path / "cut.rrd")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            preexec_fn=ctrl_c_works)
+    stderr = Lines(proc.stderr)
+    try:
+        assert stderr.wait_for("holding at tick 5"), stderr.text()
+        assert list(tmp_path.glob(".cut.rrd.*.tmp.rrd"))  # the recording is being written
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = stderr.text()
     assert proc.returncode == 130, err
-    assert "interrupted" in err and "pitch_error_max_deg" in out
+    assert "interrupted at t = 0.500 s" in err and "pitch_error_max_deg" in out
     assert (tmp_path / "cut.rrd").exists() and not list(tmp_path.glob(".cut.rrd.*"))
     from hylos_sim.record.readback import verify_file
 
     verify_file(tmp_path / "cut.rrd")  # rerun rrd verify accepts it
     with RecordingReader(tmp_path / "cut.rrd") as rec:
         assert rec.run_end["status"].startswith("interrupted")
-        assert 0 < rec.run_end["sim_time"] < 76.0
+        assert rec.run_end["sim_time"] == pytest.approx(0.5)
+        t, _ = rec.series("/posture/pitch/true")
+        assert len(t) > 0 and t[-1] <= 0.5e9  # what was simulated is in it
 
 
 def test_matrix_to_quaternion_round_trip():
@@ -171,25 +182,22 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "received.rrd"
-    from conftest import ctrl_c_works
+    from conftest import Lines, ctrl_c_works
 
     # its own process group, stopped as a terminal's Ctrl-C stops it: SIGINT to the group reaches
     # the server binary itself, not only the Python launcher in front of it
     server = subprocess.Popen([_rerun_cli(), "--save", str(out), "--port", str(port), "--bind", "127.0.0.1"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
                               preexec_fn=ctrl_c_works)
+    log = Lines(server.stderr)
     try:
-        deadline = time.time() + 60
-        while time.time() < deadline:  # wait until it listens
-            with socket.socket() as probe:
-                if probe.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.1)
+        assert log.wait_for(f"Listening for gRPC connections on 127.0.0.1:{port}"), log.text()
         r = cli("run", SCENARIO_DIR / "flat_line.toml", "--set", "run.duration=2", "--no-rrd", "--quiet",
                 "--connect", f"rerun+http://127.0.0.1:{port}/proxy", cwd=tmp_path)
         assert r.returncode == 0, r.stderr
-        time.sleep(1.0)
     finally:
+        # the run has flushed its stream to the server; SIGINT makes the server write what it
+        # received and exit (the wait on its exit is the wait for the file)
         os.killpg(server.pid, signal.SIGINT)
         try:
             server.wait(timeout=60)
