@@ -10,6 +10,10 @@ from ..config import Config, field
 
 @dataclass
 class InclinometerConfig(Config):
+    """The inclinometer (``[sensors.inclinometer]``): the roll and pitch the posture feedback
+    (eq. 19) is closed on, from the accelerometer low-passed as on the robot, or ideal, or
+    gyro-aided; plus white noise and a constant bias."""
+
     mode: str = field("filtered", doc="'filtered': accelerometer and low-pass (the paper's); 'ideal': the true angles; "
                       "'complementary': gyro-aided (integrated gyro high-passed, accelerometer low-passed, at the sample rate)",
                       choices=("filtered", "ideal", "complementary"))
@@ -39,12 +43,18 @@ class ImuConfig(Config):
 
 @dataclass
 class EncoderConfig(Config):
+    """The joint encoders (``[sensors.encoders]``): the 16 joint angles the controller's kinematics
+    (eq. 8-16) are evaluated at, quantised and noisy."""
+
     resolution: float = field(0.0015, unit="rad", doc="quantisation step (0: none)", ge=0.0, le=0.1)
     noise: float = field(0.0, unit="rad", doc="white noise std", ge=0.0, le=0.1)
 
 
 @dataclass
 class LocalisationConfig(Config):
+    """The localisation (``[sensors.localisation]``): the pose u = (x, y, theta) the trajectory
+    feedback (eq. 21-23) compares with u_d, with white noise and a random-walk drift."""
+
     noise_xy: float = field(0.0, unit="m", doc="white noise std on x and y", ge=0.0, le=1.0)
     noise_yaw_deg: float = field(0.0, unit="deg", doc="white noise std on yaw", ge=0.0, le=30.0)
     drift_xy: float = field(0.0, unit="m/sqrt(s)", doc="random-walk drift intensity on x and y", ge=0.0, le=1.0)
@@ -52,6 +62,9 @@ class LocalisationConfig(Config):
 
 @dataclass
 class ForceConfig(Config):
+    """The wheel force sensors (``[sensors.force]``): the contact forces at each wheel, off by
+    default (the paper's robot had none; its conclusion asks for them)."""
+
     enabled: bool = field(False, doc="3-axis force sensor at each wheel (needed by normals = 'per_wheel')")
     noise: float = field(0.2, unit="N", doc="white noise std per axis", ge=0.0, le=100.0)
 
@@ -66,6 +79,8 @@ class EffortConfig(Config):
 
 @dataclass
 class SensorsConfig(Config):
+    """All the sensors (``[sensors]``): one table each."""
+
     inclinometer: InclinometerConfig = dataclasses.field(default_factory=InclinometerConfig)
     encoders: EncoderConfig = dataclasses.field(default_factory=EncoderConfig)
     localisation: LocalisationConfig = dataclasses.field(default_factory=LocalisationConfig)

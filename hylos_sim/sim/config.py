@@ -21,6 +21,10 @@ def compute_n_steps(period: float, physics_dt: float) -> int:
 
 @dataclass
 class RunConfig(Config):
+    """The run's timing (``[run]``): its length, the physics step, the controller's rate (the
+    paper's 10 Hz loop), the sampling rate of the truth and the sensors, the command latency and
+    the seed of the noise. The rates' periods must be whole numbers of physics steps."""
+
     duration: float = field(20.0, unit="s", doc="simulated time", gt=0.0, le=36000.0)
     physics_dt: float = field(0.001, unit="s", doc="MuJoCo timestep", ge=1e-5, le=0.05)
     control_rate: float = field(10.0, unit="Hz", doc="controller task rate (paper: 10 Hz)", gt=0.0, le=1000.0)
@@ -29,6 +33,7 @@ class RunConfig(Config):
     seed: int = field(0, doc="seed of sensor noise and localisation drift", ge=0)
 
     def validate(self, source, prefix):
+        """Refuse rates and steps that do not fit together (see the messages), before any run."""
         period = 1.0 / self.control_rate
         if round(self.duration * self.control_rate) < 1:
             raise ConfigError(source, f"{prefix}.duration", f"must be at least one control period {period:g} s (got {self.duration:g}): "
@@ -52,10 +57,12 @@ class RunConfig(Config):
 
     @property
     def steps_per_control(self) -> int:
+        """Physics steps in one control period."""
         return compute_n_steps(1.0 / self.control_rate, self.physics_dt)
 
     @property
     def steps_per_sample(self) -> int:
+        """Physics steps between two samples of the truth and the sensors."""
         return compute_n_steps(1.0 / self.sample_rate, self.physics_dt)
 
     @property
@@ -65,18 +72,26 @@ class RunConfig(Config):
 
     @property
     def latency_steps(self) -> int:
+        """The command latency in whole physics steps."""
         return int(round(self.latency / self.physics_dt))
 
 
 @dataclass
 class BoundSet(Config):
+    """A set of bounds on a run's metrics: the largest and the smallest value each may take."""
+
     max: dict[str, float] = field({}, doc="metric name -> largest allowed value")
     min: dict[str, float] = field({}, doc="metric name -> smallest allowed value")
 
 
 @dataclass
 class BoundsConfig(Config):
+    """A scenario's regression bounds (``[bounds]``): metric limits checked after the run (exit 1
+    with ``--check`` when one is broken), errors counted from ``settle_time`` on; ``posture_off``:
+    the bounds of a second run without posture control (run by tests/test_scenarios.py, not by
+    the CLI)."""
+
     settle_time: float = field(5.0, unit="s", doc="errors count from this time on", ge=0.0)
-    max: dict[str, float] = field({})
-    min: dict[str, float] = field({})
+    max: dict[str, float] = field({}, doc="metric name -> largest allowed value")
+    min: dict[str, float] = field({}, doc="metric name -> smallest allowed value")
     posture_off: BoundSet | None = field(None, doc="bounds checked on a second run with controller.posture = false")

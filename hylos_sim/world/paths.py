@@ -30,14 +30,19 @@ class PathTooLong(ValueError):
 class StartConfig(Config):
     """Where the robot starts (``[start]``): the platform centre over the terrain and its heading."""
 
-    x: float = field(0.0, unit="m")
-    y: float = field(0.0, unit="m")
-    yaw_deg: float = field(0.0, unit="deg")
+    x: float = field(0.0, unit="m", doc="platform centre's x in the world")
+    y: float = field(0.0, unit="m", doc="platform centre's y in the world")
+    yaw_deg: float = field(0.0, unit="deg", doc="heading theta at the start (0: along +x)")
 
 
 @dataclass
 class PathBase(Config):
-    kind: str = field("line")
+    """The keys every path kind has (``[path]``): how the reference u_d(t) = (x_d, y_d, theta_d) of
+    eq. 21 moves along the path's shape, which the subclass gives. ``speed`` is the speed along
+    the path, ``start_delay`` the time held at the start pose, ``turn_rate_deg`` the heading rate
+    of a waypoint's turn on the spot."""
+
+    kind: str = field("line", doc="'line', 'arc', 'spline' or 'waypoints'")
     speed: float = field(0.15, unit="m/s", doc="path speed (paper: 0.15 m/s)", gt=0.0, le=2.0)
     start_delay: float = field(1.0, unit="s", doc="time at rest before the reference moves", ge=0.0, le=36000.0)
     turn_rate_deg: float = field(20.0, unit="deg/s", doc="heading rate on turns on the spot", gt=0.0, le=360.0)
@@ -45,16 +50,23 @@ class PathBase(Config):
 
 @dataclass
 class LinePath(PathBase):
-    length: float = field(5.0, unit="m", gt=0.0, le=MAX_PATH_LENGTH)
+    """A straight line of ``length`` m from the start, ``heading_deg`` off the start yaw; theta_d
+    is its direction (eq. 21's tangent)."""
+
+    length: float = field(5.0, unit="m", doc="length of the line", gt=0.0, le=MAX_PATH_LENGTH)
     heading_deg: float = field(0.0, unit="deg", doc="direction relative to the start yaw")
 
 
 @dataclass
 class ArcPath(PathBase):
-    radius: float = field(2.0, unit="m", gt=0.0, le=1000.0)
+    """A circular arc tangent to the start heading: ``radius`` m, ``angle_deg`` swept (positive
+    turns left); theta_d follows the tangent (eq. 21)."""
+
+    radius: float = field(2.0, unit="m", doc="radius of the arc", gt=0.0, le=1000.0)
     angle_deg: float = field(90.0, unit="deg", doc="swept angle; positive turns left", ge=-3600.0, le=3600.0)
 
     def validate(self, source, prefix):
+        """Refuse an arc that sweeps no angle."""
         if self.angle_deg == 0:
             raise ConfigError(source, f"{prefix}.angle_deg", "must not be zero")
 
@@ -70,17 +82,26 @@ def _check_points(points: list, width: int, form: str, source, prefix: str) -> N
 
 @dataclass
 class SplinePath(PathBase):
+    """A cubic spline from the start through ``points`` (world [x, y], m), parametrised by chord
+    length; theta_d follows its tangent (eq. 21)."""
+
     points: list[list[float]] = field([], unit="m", doc="[[x, y], ...] world points after the start")
 
     def validate(self, source, prefix):
+        """Refuse an empty list, or a point that is not [x, y]."""
         _check_points(self.points, 2, "[x, y]", source, prefix)
 
 
 @dataclass
 class WaypointsPath(PathBase):
+    """Straight legs between world poses ``points`` ([x, y, yaw_deg]), each pose's heading its own
+    (theta_d is not the tangent: sideways moves and turns on the spot); a leg takes the longer of
+    its distance at ``speed`` and its turn at ``turn_rate_deg``."""
+
     points: list[list[float]] = field([], doc="[[x, y, yaw_deg], ...] world poses after the start")
 
     def validate(self, source, prefix):
+        """Refuse an empty list, or a point that is not [x, y, yaw_deg]."""
         _check_points(self.points, 3, "[x, y, yaw_deg]", source, prefix)
 
 
@@ -88,6 +109,8 @@ KINDS = {"line": LinePath, "arc": ArcPath, "spline": SplinePath, "waypoints": Wa
 
 
 def load_path_config(data: dict, source: str, prefix: str = "path") -> PathBase:
+    """The path config of a ``[path]`` table, of the class its ``kind`` names (a ConfigError naming
+    ``<prefix>.kind`` for an unknown kind)."""
     kind = data.get("kind", "line")
     if kind not in KINDS:
         raise ConfigError(source, f"{prefix}.kind", f"must be one of {', '.join(map(repr, KINDS))} (got {kind!r})")
@@ -109,6 +132,7 @@ class ReferencePath:
 
     @property
     def length(self) -> float:
+        """Length (m) of the path in the horizontal plane, along the sampled reference."""
         return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -26,6 +26,7 @@ class TerrainExtent:
     size: tuple[float, float]  # (Lx, Ly) metres
 
     def contains(self, x, y, margin: float = 0.0):
+        """Whether world (x, y) lies on the terrain, at least ``margin`` m inside its edges."""
         return (np.abs(x) <= self.size[0] / 2 - margin) & (np.abs(y) <= self.size[1] / 2 - margin)
 
 
@@ -46,10 +47,12 @@ class Terrain(TerrainExtent):
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(nrow, ncol) of the height grid: rows along y, columns along x."""
         return self.heights.shape
 
     @property
     def cell(self) -> tuple[float, float]:
+        """(dx, dy) in metres between grid points along x and along y."""
         nrow, ncol = self.heights.shape
         return self.size[0] / (ncol - 1), self.size[1] / (nrow - 1)
 

@@ -25,6 +25,9 @@ MAX_CELLS = 4_000_000  # heightfield cells: beyond this MuJoCo's collision gets 
 
 @dataclass
 class TerrainBase(Config):
+    """The keys every terrain kind has (``[terrain]``): a grid of ``size`` [Lx, Ly] m centred on the
+    origin with a point every ``cell`` m, and the ``seed`` of a random kind's surface."""
+
     kind: str = field("flat", doc="terrain kind")
     description: str = field("", doc="one line shown by `hylos-sim list`")
     name: str = field("", doc="named definition in terrains/ that these keys override")
@@ -39,6 +42,7 @@ class TerrainBase(Config):
         return self.name or self.inlined_from or self.kind
 
     def validate(self, source: str, prefix: str) -> None:
+        """Refuse a grid of more than MAX_CELLS points, or one narrower than two cells."""
         if self.kind != "heightmap":
             n = (round(self.size[0] / self.cell) + 1) * (round(self.size[1] / self.cell) + 1)
             if n > MAX_CELLS:
@@ -49,20 +53,25 @@ class TerrainBase(Config):
 
 @dataclass
 class FlatTerrain(TerrainBase):
-    pass
+    """Level ground at height 0."""
 
 
 @dataclass
 class SlopeTerrain(TerrainBase):
+    """One plane through the origin, tilted by ``pitch_deg`` and ``roll_deg`` (the ground attitude
+    in the paper's convention, R = Rz Ry Rx: see the module docstring)."""
+
     pitch_deg: float = field(0.0, unit="deg", doc="ground pitch (positive: falls along +x)", ge=-60.0, le=60.0)
     roll_deg: float = field(0.0, unit="deg", doc="ground roll (positive: rises along +y)", ge=-60.0, le=60.0)
 
 
 @dataclass
 class RampSegment(Config):
-    length: float = field(1.0, unit="m", gt=0.0)
-    pitch_deg: float = field(0.0, unit="deg", ge=-40.0, le=40.0)
-    roll_deg: float = field(0.0, unit="deg", ge=-40.0, le=40.0)
+    """One planar ramp of the course: its length along x and the ground's pitch and roll on it."""
+
+    length: float = field(1.0, unit="m", doc="length of the ramp along x", gt=0.0)
+    pitch_deg: float = field(0.0, unit="deg", doc="ground pitch on the ramp (positive: falls along +x)", ge=-40.0, le=40.0)
+    roll_deg: float = field(0.0, unit="deg", doc="ground roll on the ramp (positive: rises along +y)", ge=-40.0, le=40.0)
 
 
 @dataclass
@@ -74,6 +83,7 @@ class RampsTerrain(TerrainBase):
     segments: list[RampSegment] = field([], doc="[{length, pitch_deg, roll_deg}, ...] laid along +x")
 
     def validate(self, source: str, prefix: str) -> None:
+        """Refuse a course without segments (and what TerrainBase refuses)."""
         super().validate(source, prefix)
         if not self.segments:
             raise ConfigError(source, f"{prefix}.segments", "needs at least one segment")
@@ -90,20 +100,27 @@ class IrregularTerrain(TerrainBase):
 
 @dataclass
 class StepsTerrain(TerrainBase):
+    """A staircase along +x: ``count`` steps of ``step_height``, each ``step_length`` long, the
+    first rising at ``start_x``; level before it and after the last."""
+
     step_height: float = field(0.03, unit="m", doc="rise of each step (negative: steps down)", ge=-1.0, le=1.0)
-    step_length: float = field(0.5, unit="m", gt=0.0)
-    start_x: float = field(0.0, unit="m")
-    count: int = field(4, ge=1, le=1000)
+    step_length: float = field(0.5, unit="m", doc="length of each step's tread along x", gt=0.0)
+    start_x: float = field(0.0, unit="m", doc="x of the first step's edge")
+    count: int = field(4, doc="number of steps", ge=1, le=1000)
 
 
 @dataclass
 class ObstaclesTerrain(TerrainBase):
-    count: int = field(20, ge=0, le=10000)
+    """Flat ground with ``count`` square blocks at seeded random places, sides and heights drawn
+    uniformly in ``width`` and ``height``, none within ``clear_radius`` of the origin."""
+
+    count: int = field(20, doc="number of blocks (fewer when 20 draws a block find no room for them all)", ge=0, le=10000)
     height: list[float] = field([0.01, 0.04], unit="m", doc="[min, max] block height", length=2, ge=0.0, le=1.0)
     width: list[float] = field([0.1, 0.3], unit="m", doc="[min, max] block side", length=2, gt=0.0)
     clear_radius: float = field(0.6, unit="m", doc="no block within this distance of the origin", ge=0.0)
 
     def validate(self, source: str, prefix: str) -> None:
+        """Refuse a [min, max] range whose min is above its max (and what TerrainBase refuses)."""
         super().validate(source, prefix)
         for key in ("height", "width"):
             lo, hi = getattr(self, key)
@@ -119,6 +136,7 @@ class HeightmapTerrain(TerrainBase):
     height_scale: float = field(1.0, unit="m", doc="PNG only: height of the value 65535", gt=0.0)
 
     def validate(self, source: str, prefix: str) -> None:
+        """Refuse a heightmap without a file (the file itself is read when the terrain is built)."""
         if not self.file:
             raise ConfigError(source, f"{prefix}.file", "is required for kind 'heightmap'")
 
@@ -135,6 +153,8 @@ KINDS: dict[str, type] = {
 
 
 def load_terrain_config(data: dict, source: str, prefix: str = "terrain") -> TerrainBase:
+    """The terrain config of a ``[terrain]`` table, of the class its ``kind`` names (a ConfigError
+    naming ``<prefix>.kind`` for an unknown kind)."""
     kind = data.get("kind", "flat")
     if kind not in KINDS:
         raise ConfigError(source, f"{prefix}.kind", f"must be one of {', '.join(map(repr, KINDS))} (got {kind!r})")
@@ -154,10 +174,12 @@ def _slope_plane(pitch: np.ndarray, roll: np.ndarray):
 
 
 def flat(cfg: FlatTerrain, X, Y, rng):
+    """Zero everywhere."""
     return np.zeros_like(X)
 
 
 def slope(cfg: SlopeTerrain, X, Y, rng):
+    """The plane of the config's pitch and roll through the origin."""
     gx, gy = _slope_plane(np.radians(cfg.pitch_deg), np.radians(cfg.roll_deg))
     return gx * X + gy * Y
 
@@ -181,6 +203,8 @@ def ramp_angles(cfg: RampsTerrain, x: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def ramps(cfg: RampsTerrain, X, Y, rng):
+    """The ramp course: the slope along x integrated from the first column (continuous heights
+    through the transitions), plus each column's cross slope times y."""
     x = X[0]
     pitch, roll = ramp_angles(cfg, x)
     gx, gy = _slope_plane(pitch, roll)
@@ -189,6 +213,8 @@ def ramps(cfg: RampsTerrain, X, Y, rng):
 
 
 def irregular(cfg: IrregularTerrain, X, Y, rng):
+    """A sum of ``waves`` plane waves of random direction, phase and wavelength (log-normal about
+    ``wavelength``), scaled so that the RMS height is amplitude / 2."""
     n = cfg.waves
     direction = rng.uniform(0.0, 2 * np.pi, n)
     wavelength = cfg.wavelength * np.exp(rng.normal(0.0, 0.3, n))
@@ -202,11 +228,14 @@ def irregular(cfg: IrregularTerrain, X, Y, rng):
 
 
 def steps(cfg: StepsTerrain, X, Y, rng):
+    """step_height times the number of step edges at or before x (0 to ``count``)."""
     k = np.floor((X - cfg.start_x) / cfg.step_length) + 1
     return cfg.step_height * np.clip(k, 0, cfg.count)
 
 
 def obstacles(cfg: ObstaclesTerrain, X, Y, rng):
+    """Blocks drawn one by one from ``rng``; a draw too near the origin is dropped, overlapping
+    blocks keep the higher top."""
     z = np.zeros_like(X)
     lx, ly = cfg.size
     placed = 0
