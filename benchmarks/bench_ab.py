@@ -47,13 +47,13 @@ def extract(rev: str, into: Path) -> tuple[str, object]:
         sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", f"{rev}^{{commit}}"], check=True,
                              capture_output=True, text=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        raise SystemExit(f"bench_ab: {rev!r} is not a revision of {REPO}")
+        raise SystemExit(f"bench_ab: {rev!r} is not a revision of {REPO}") from None
     try:
         archive = subprocess.run(["git", "-C", str(REPO), "archive", sha, *FOLDERS], check=True, capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True, capture_output=True)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = exc.stderr.decode(errors="replace").strip().splitlines()[-1:] if getattr(exc, "stderr", None) else [str(exc)]
-        raise SystemExit(f"bench_ab: could not extract {', '.join(FOLDERS)} of {sha}: {' '.join(detail)}")
+        raise SystemExit(f"bench_ab: could not extract {', '.join(FOLDERS)} of {sha}: {' '.join(detail)}") from None
     name = f"hylos_sim_{sha}"
     (into / "hylos_sim").rename(into / name)
     for f in (into / name).rglob("*.py"):
@@ -62,7 +62,7 @@ def extract(rev: str, into: Path) -> tuple[str, object]:
     try:
         return sha, importlib.import_module(name)
     except Exception as exc:  # noqa: BLE001 (an old revision that does not import here: say so in a line)
-        raise SystemExit(f"bench_ab: {sha}'s package does not import: {type(exc).__name__}: {exc}")
+        raise SystemExit(f"bench_ab: {sha}'s package does not import: {type(exc).__name__}: {exc}") from None
 
 
 def paired_ticks(a, b) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -229,9 +229,9 @@ def main() -> None:
     print("\nclosed loop (sensors + controller + ground truth, no recording) against bare mj_step on the same run:")
     print(f"  {args.scenario}, {duration:g} s in {len(ratio)} chunks of {CHUNK_TICKS} ticks; each chunk: the loop, then bare")
     print("  mj_step replaying the loop's targets from the chunk's start state (the same trajectory)")
-    print(f"  against the robot's physics alone (its model without the probes and unread sensors, every sensor of")
+    print("  against the robot's physics alone (its model without the probes and unread sensors, every sensor of")
     print(f"  the robot at every step), median of the chunks: {amed:.3f} (quartiles {a1:.3f}-{a3:.3f}; target 0.9)")
-    print(f"  against the project's model stepped as the loop steps it (sensors on where read), the software's")
+    print("  against the project's model stepped as the loop steps it (sensors on where read), the software's")
     print(f"  share alone: {med:.3f} (quartiles {q1:.3f}-{q3:.3f}); the project's physics costs "
           f"{np.median(np.array(alone) / bare):.3f} of the robot alone's")
     print(f"  summed over the run: {np.sum(alone) / loop.sum():.3f} against the robot alone (this one moves with the machine's other load)")

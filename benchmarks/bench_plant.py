@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from hylos_sim import Simulation, load_scenario
-from hylos_sim.control.kinematics import JOINTS, LEGS
+from hylos_sim.control.kinematics import LEGS
 from hylos_sim.sim.metrics import after_settle, platform_angles
 from hylos_sim.sim import simulation
 from hylos_sim.plant.model import build_model, joint_names, set_compliance

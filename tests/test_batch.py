@@ -1,7 +1,6 @@
 """Lock-step batches: bit-identical to the same runs one at a time; a failing world stops alone."""
 
 import numpy as np
-import pytest
 
 from hylos_sim import Simulation
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario

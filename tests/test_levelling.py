@@ -39,7 +39,8 @@ def test_the_twist_vector_is_orthogonal_to_the_plane_modes():
 def test_the_discrete_twist_loop_is_stable_below_its_bound_and_not_above(period):
     bound = gain_bound(K_SPRING, C_DAMP, period)
     assert bound == pytest.approx(2 / (1 + 2 * C_DAMP / (K_SPRING * period)))
-    radius = lambda k: max(abs(np.linalg.eigvals(loop_matrix(k, K_SPRING, C_DAMP, period))))
+    def radius(k):
+        return max(abs(np.linalg.eigvals(loop_matrix(k, K_SPRING, C_DAMP, period))))
     for k in np.linspace(0.02, 0.98, 25) * bound:
         assert radius(k) < 1
     for k in np.linspace(1.02, 3.0, 25) * bound:

@@ -35,7 +35,7 @@ def test_wheel_clearance_matches_mj_geomDistance(slopes_run):
     for r in rows:
         d.qpos[:] = log.qpos[r]
         mujoco.mj_kinematics(m, d)
-        for i, leg in enumerate(LEGS):
+        for leg in LEGS:
             g = m.geom(f"{leg}_wheel_collision").id
             dist = mujoco.mj_geomDistance(m, d, g, terrain, 0.05, None)
             theirs.append(dist)
