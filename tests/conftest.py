@@ -27,7 +27,8 @@ def ctrl_c_works() -> None:
 
 class Lines:
     """A child's text stream read line by line on a thread of its own, so that a test can wait
-    for a line (a readiness message) without a sleep, then take the whole output at the end."""
+    for a line (a readiness message) without a sleep, then take the whole output at the end.
+    Nothing else may read the stream: wait for the child with ``wait()``, not ``communicate()``."""
 
     def __init__(self, stream):
         self.lines: list[str] = []

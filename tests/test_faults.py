@@ -651,7 +651,7 @@ def test_ctrl_c_stops_a_sweep_at_once_and_keeps_its_finished_runs(tmp_path):
     # that hold; the progress line after the second finished run (one a tenth of the runs) says
     # both are in runs.jsonl
     p = subprocess.Popen([sys.executable, "-m", "hylos_sim", "sweep", str(spec), "--out", str(tmp_path / "out"),
-                          "--workers", "2", "--batch", "1"], cwd=tmp_path, stdout=subprocess.PIPE,
+                          "--workers", "2", "--batch", "1"], cwd=tmp_path, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_works, start_new_session=True)
     stderr = Lines(p.stderr)
     try:

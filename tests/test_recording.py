@@ -133,17 +133,17 @@ def test_ctrl_c_leaves_a_valid_recording_and_the_metrics_so_far(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "hylos_sim", "run", str(sc), "--rrd", str(tmp_path / "cut.rrd")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                             preexec_fn=ctrl_c_works)
-    stderr = Lines(proc.stderr)
+    stdout, stderr = Lines(proc.stdout), Lines(proc.stderr)  # each pipe read by its own thread alone
     try:
         assert stderr.wait_for("holding at tick 5"), stderr.text()
         assert list(tmp_path.glob(".cut.rrd.*.tmp.rrd"))  # the recording is being written
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=120)
+        proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    err = stderr.text()
+    out, err = stdout.text(), stderr.text()
     assert proc.returncode == 130, err
     assert "interrupted at t = 0.500 s" in err and "pitch_error_max_deg" in out
     assert (tmp_path / "cut.rrd").exists() and not list(tmp_path.glob(".cut.rrd.*"))
