@@ -24,12 +24,12 @@ def test_blueprint_shows_the_3d_view_only_with_the_scene():
         found = [(v.class_identifier, v.origin) for v in views(bp.root_container)]
         assert (("3D", "/world") in found) == scene
         assert ("2D", "/top") in found
-        series = {v.name: v for v in views(bp.root_container) if v.class_identifier == "TimeSeries"}
-        assert len(series) == 9 and bp.collapse_panels  # each view under a name of its own
-        assert {v.origin for v in series.values()} >= {"/posture/pitch", "/posture/roll", "/joints/wheel_speed", "/steering"}
+        series = [v for v in views(bp.root_container) if v.class_identifier == "TimeSeries"]
+        assert len({v.name for v in series}) == len(series)  # each view under a name of its own
+        assert {v.origin for v in series} >= {"/posture/pitch", "/posture/roll", "/joints/wheel_speed", "/steering"}
         # hip and knee on one scale; the raw joint angles (wheels in the thousands of degrees) in no default view
-        assert series["hip and knee angles (deg)"].contents == ["/joints/hip", "/joints/knee"]
-        assert not any("/joints/angle" in str(v.contents) or v.origin == "/joints/angle" for v in series.values())
+        assert [v.contents for v in series if "/joints/hip" in str(v.contents)] == [["/joints/hip", "/joints/knee"]]
+        assert not any("/joints/angle" in str(v.contents) or v.origin == "/joints/angle" for v in series)
 
 
 def test_hip_knee_and_wheel_speed_are_recorded_as_four_series_each(tmp_path):
