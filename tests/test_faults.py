@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -388,9 +389,10 @@ def test_5_sweep_names_and_replayed_recordings(tmp_path, capsys, monkeypatch):
     (["path.speed=1e-9"], "path: takes"),
 ])
 def test_6_sizes_are_bounded(tmp_path, capsys, monkeypatch, old_rrd, sets, words):
-    base = tmp_path / "flat_line.toml"  # flat_line without its path.length, so that other kinds fit
+    base = tmp_path / "flat_line.toml"  # flat_line without its line's length and heading, so that other kinds fit
     text = FLAT.read_text()
-    base.write_text(text.replace("length = 2.5", "") if "path.length=-1" in sets else text)
+    line_only = re.compile(r"^(length|heading_deg) = .*$", re.M)
+    base.write_text(line_only.sub("", text) if "path.length=-1" in sets else text)
     sets = [x for x in sets if x != "path.length=-1"]
     before = snapshot(tmp_path)
     args = [a for x in sets for a in ("--set", x)]
