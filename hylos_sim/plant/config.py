@@ -119,6 +119,7 @@ class PlantConfig(Config):
                                               ge=-40.0, le=100.0)
 
     def validate(self, source: str, prefix: str) -> None:
+        """Refuse the DC motor's keys with another servo, and a supply too low to reach a servo's current limit."""
         for key in ("supply_voltage", "ambient_temperature"):
             if getattr(self, key) is not None and self.servo != "dcmotor":
                 where = f"{prefix}.{key}" if prefix else key
