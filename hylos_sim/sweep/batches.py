@@ -37,9 +37,6 @@ class Plan:
     batch: int  # worlds per batch
     nthread: int  # mujoco.batch threads per batch
 
-    def describe(self) -> str:
-        return f"{self.workers} worker(s), batches of up to {self.batch} run(s), {self.nthread} physics thread(s) each"
-
 
 def check_workers(workers: int) -> None:
     """Refuse a ``--workers`` beyond :data:`MAX_WORKERS_PER_CORE` a core (each worker forks the whole CLI)."""
