@@ -171,17 +171,17 @@ def to_record(checks: list[ScenarioCheck]) -> list[tuple[ScenarioCheck, int]]:
     out: list[tuple[ScenarioCheck, int]] = []
     for c in checks:
         want = [g.worst_seed for g in c.gates if not g.passed] + [k for k, _ in c.stopped()]
-
-        def tilt(i: int) -> float:
-            m = c.metrics[i]
-            vals = [m.get("pitch_error_max_deg"), m.get("roll_error_max_deg")]
-            vals = [v for v in vals if v is not None]
-            return max(vals) if vals else math.inf
-
-        want.append(c.seeds[max(range(len(c.seeds)), key=tilt)])
+        tilts = [_tilt(m) for m in c.metrics]
+        want.append(c.seeds[max(range(len(c.seeds)), key=tilts.__getitem__)])
         for k in dict.fromkeys(want):
             out.append((c, k))
     return out
+
+
+def _tilt(m: dict) -> float:
+    """A run's largest max pitch or roll error; no value counts as the largest."""
+    vals = [v for v in (m.get("pitch_error_max_deg"), m.get("roll_error_max_deg")) if v is not None]
+    return max(vals) if vals else math.inf
 
 
 def record_again(runs: list[tuple[ScenarioCheck, int]], out_dir: Path, workers: int | None = None) -> None:
@@ -199,7 +199,7 @@ def record_again(runs: list[tuple[ScenarioCheck, int]], out_dir: Path, workers: 
     aborted = True
     try:
         futures = [(c, k, path, pool.submit(_record_one, str(c.path), c.point(k), str(path))) for c, k, path in targets]
-        for c, k, path, fut in futures:
+        for c, k, _path, fut in futures:
             try:
                 written, why = fut.result()
             except Exception as exc:  # a worker that died: the check's results stand, this recording does not

@@ -18,7 +18,7 @@ import copy
 import dataclasses
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hylos_sim import Simulation
-from hylos_sim.sim.metrics import compute_series, time_ns, traces
+from hylos_sim.sim.metrics import finite_or_none, compute_series, time_ns, traces
 from hylos_sim.record.readback import INSPECT_METRICS, RecordingError, RecordingReader, recorded_metrics
 from hylos_sim.record.recording import Recorder
 from hylos_sim.scenario import SCENARIO_DIR
@@ -74,7 +74,7 @@ def test_from_rrd_reproduces_the_metrics_exactly(recorded, tmp_path):
     assert r.returncode == 0, r.stderr
     metrics, _ = compute_series(sim.log)
     again = json.loads((tmp_path / "m.json").read_text())["metrics"]
-    assert again == pytest.approx(metrics, rel=0, abs=0)
+    assert again == finite_or_none(metrics)  # exactly; NaN (a metric of another plant) is JSON's None
     assert (path.parent / f"{sim.scenario.name}.rrd").exists() or (path.parent / "flat_line.rrd").exists()
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from hylos_sim import Simulation, testing
-from hylos_sim.sim.metrics import check_bounds, compute_series
+from hylos_sim.sim.metrics import DC_METRICS, check_bounds, compute_series
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario
 
 SCENARIOS = sorted(SCENARIO_DIR.glob("*.toml"))
@@ -42,7 +42,9 @@ def test_scenario_keeps_its_bounds_through_run_check(cli, path, tmp_path):
     code, out, err = cli("run", path, "--no-rrd", "--quiet", "--check", "--json", tmp_path / "r.json")
     report = json.loads((tmp_path / "r.json").read_text())
     assert code == 0, f"{path.stem}: exit {code}: {[b for b in report['bounds'] if not b['passed']]} {err[-300:]}"
-    assert all(v is not None and np.isfinite(v) for v in report["metrics"].values()), report["metrics"]
+    other_plant = set(DC_METRICS) if sc.plant.servo != "dcmotor" else set()  # NaN by design: a DC motor's currents
+    missing = {k: v for k, v in report["metrics"].items() if k not in other_plant and (v is None or not np.isfinite(v))}
+    assert not missing, f"{path.stem}: metrics without a value: {missing}"
 
 
 @pytest.mark.parametrize("scenario", testing.scenarios())

@@ -7,6 +7,8 @@ import sys
 import pyarrow.parquet as pq
 import pytest
 
+from hylos_sim.sim.metrics import finite_or_none
+
 from hylos_sim import Simulation
 from hylos_sim.errors import ConfigError
 from hylos_sim.scenario import SCENARIO_DIR
@@ -41,7 +43,7 @@ def test_sweep_metrics_equal_the_same_runs_one_by_one(tmp_path, executor):
     assert len(rows) == 4
     for row in rows:
         alone = Simulation.from_file(spec.scenario, row["overrides"]).run()
-        assert row["metrics"] == pytest.approx(alone.metrics, rel=0, abs=0), row["overrides"]
+        assert row["metrics"] == finite_or_none(alone.metrics), row["overrides"]  # exactly; NaN is JSON's None
 
 
 def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, executor):

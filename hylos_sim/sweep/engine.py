@@ -42,7 +42,7 @@ import numpy as np
 from ..config import field as cfield
 from ..config import load_config, read_toml
 from ..errors import ConfigError, HylosError
-from ..files import atomic_path, check_name, lock_folder, pyplot, read_regular, unlock_folder
+from ..files import atomic_path, check_name, lock_folder, read_regular, unlock_folder
 from .runs import failed_row, run_id, run_one  # noqa: F401 (run_one: part of this module's interface)
 from .plots import plot_summary  # noqa: F401 (the sweep's plot: hylos_sim/sweep/plots.py)
 

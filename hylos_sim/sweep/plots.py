@@ -145,7 +145,7 @@ def _heatmap(fig, ax, rows, keys, name, bounds) -> None:
             if np.isfinite(grid[j, i]):  # dark text on the light (high) end of the colour map
                 light = im.norm(grid[j, i]) > 0.6 if np.ptp(grid[np.isfinite(grid)]) > 0 else False
                 ax.text(i, j, f"{grid[j, i]:.3g}", ha="center", va="center", fontsize=7, color="black" if light else "white")
-    for axis, vals, distinct, key in ((ax.xaxis, xs, xd, keys[0]), (ax.yaxis, ys, yd, keys[1])):
+    for axis, vals, distinct in ((ax.xaxis, xs, xd), (ax.yaxis, ys, yd)):
         labels = [_short(distinct[int(v)]) if distinct is not None else f"{v:g}" for v in vals]
         axis.set_ticks(range(len(vals)), labels, fontsize=7)
     ax.set_xlabel(keys[0])
