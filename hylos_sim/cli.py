@@ -62,9 +62,12 @@ def _check_viewer(args) -> None:
 
 
 def format_metrics(metrics: dict[str, float], failures=()) -> str:
-    from .sim.metrics import METRICS
+    """The metrics table; a DC motor's metrics are left out where they have no value (other servos):
+    the JSON keeps them, as null."""
+    from .sim.metrics import DC_METRICS, METRICS
 
     broken = {f.name: f for f in failures}
+    metrics = {k: v for k, v in metrics.items() if not (k in DC_METRICS and v != v)}
     width = max(len(k) for k in metrics)
     rows = []
     for name, value in metrics.items():

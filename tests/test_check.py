@@ -115,3 +115,15 @@ def test_list_metrics_aligns_its_columns_and_names_each_direction(cli):
     for line, (name, m) in zip(lines[1:], METRICS.items()):
         assert line.split()[0] == name and line[col:].startswith(m.unit or " ")
         assert line[lines[0].index("better"):].split()[0] == (m.better or "-")
+
+
+def test_the_metrics_table_leaves_out_another_plants_metrics():
+    from hylos_sim.cli import format_metrics
+    from hylos_sim.sim.metrics import DC_METRICS
+
+    metrics = {"roll_error_max_deg": 1.0, **{k: float("nan") for k in DC_METRICS}}
+    assert format_metrics(metrics).split() == ["roll_error_max_deg", "1.0000", "deg"]
+    metrics["winding_temp_max_c"] = 31.5  # a DC motor's run: its metrics are shown, NaN or not
+    metrics["roll_error_max_deg"] = float("nan")
+    text = format_metrics(metrics)
+    assert "winding_temp_max_c" in text and "roll_error_max_deg" in text
