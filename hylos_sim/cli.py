@@ -607,13 +607,14 @@ def _check_distinct(outputs: list[tuple[str, Any]], inputs: list[tuple[str, Any]
 
 
 def _check_plot(path: str) -> None:
-    """--plot: writable, and a suffix matplotlib writes (checked before the run or the sweep, not after)."""
+    """--plot: writable, a suffix matplotlib writes, and matplotlib there (checked before the run or the
+    sweep, not after; the path's own faults first, so that the message does not depend on what is installed)."""
     from .files import check_output, need_matplotlib
 
-    need_matplotlib(f"--plot {path}")
     check_output(path, "--plot")
     if Path(path).suffix.lower() not in (".png", ".pdf", ".svg"):
         raise HylosError(f"--plot {path}: the plot is written as .png, .pdf or .svg (got {Path(path).suffix or 'no suffix'!r})")
+    need_matplotlib(f"--plot {path}")
 
 
 def _refuse_empty(args) -> None:
