@@ -28,9 +28,9 @@ def _overrides(items: list[str]) -> dict:
 
 def _write_json(path: Path, data: dict) -> None:
     """Write atomically: a results file is never left half-written; ``-`` is standard output."""
-    from .files import write_text
+    from .files import write_json
 
-    write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n", "--json")
+    write_json(path, data, "--json")
 
 
 def _probe(url: str, what: str, default_port: int) -> None:

@@ -282,6 +282,13 @@ def write_text(target: str | Path, text: str, what: str = "output") -> None:
 PLOT_HINT = "pip install matplotlib"  # right for an editable install and a wheel's alike
 
 
+def write_json(target: str | Path, data, what: str = "--json") -> None:
+    """``data`` as indented JSON with sorted keys, written as :func:`write_text` writes (``-``: stdout)."""
+    import json
+
+    write_text(target, json.dumps(data, indent=2, sort_keys=True) + "\n", what)
+
+
 def need_matplotlib(what: str) -> None:
     """Refuse an option that plots, before any work, when matplotlib is not installed."""
     import importlib.util

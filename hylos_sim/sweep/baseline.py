@@ -84,31 +84,25 @@ def _values(metrics: list[dict], metric: str) -> np.ndarray:
 def paired(current: dict, base: dict, metric: str) -> dict:
     """One metric of one scenario against the baseline, on the seeds both have: the median paired
     difference (current - baseline, in the metric's unit), its orientation, the raw p-value."""
-    seeds = [k for k in current["seeds"] if k in set(base["seeds"])]
-    ci = {k: i for i, k in enumerate(current["seeds"])}
     bi = {k: i for i, k in enumerate(base["seeds"])}
+    ci = {k: i for i, k in enumerate(current["seeds"])}
+    seeds = [k for k in current["seeds"] if k in bi]
     cur = _values([current["metrics"][ci[k]] for k in seeds], metric)
     old = _values([base["metrics"][bi[k]] for k in seeds], metric)
     both = np.isfinite(cur) & np.isfinite(old)
     d = cur[both] - old[both]
     sign = -1.0 if METRICS[metric].better == "higher" else 1.0
-    worse = sign * d  # positive: worse
+    med = float(np.median(d)) if d.size else math.nan
+    worse = sign * med if d.size else 0.0  # the median difference oriented: positive is worse
     out = {"n": int(both.sum()), "seeds_missing": int(len(seeds) - both.sum()),
            "has_values": bool(np.isfinite(cur).any() or np.isfinite(old).any()),
-           "median_difference": float(np.median(d)) if d.size else math.nan,
-           "min_effect": min_effect(metric, old), "p_value": 1.0, "direction": 0}
-    if d.size and np.any(worse != 0.0):
+           "median_difference": med, "median_worse": worse, "direction": int(np.sign(worse)),
+           "min_effect": min_effect(metric, old), "p_value": 1.0}
+    if np.any(d != 0.0):
         from scipy.stats import wilcoxon
 
-        nonzero = worse[worse != 0.0]
-        if nonzero.size >= 1:
-            res = wilcoxon(worse, zero_method="wilcox", alternative="two-sided")
-            out["p_value"] = float(res.pvalue) if np.isfinite(res.pvalue) else 1.0
-        med = float(np.median(worse))
-        out["direction"] = 1 if med > 0 else (-1 if med < 0 else 0)
-        out["median_worse"] = med
-    else:
-        out["median_worse"] = 0.0
+        res = wilcoxon(sign * d, zero_method="wilcox", alternative="two-sided")
+        out["p_value"] = float(res.pvalue) if np.isfinite(res.pvalue) else 1.0
     return out
 
 
@@ -137,9 +131,10 @@ def compare(current: list[dict], baseline: dict) -> dict[str, dict]:
         if base is None:
             out[name] = {"missing": True, "metrics": {}}
             continue
+        base_seeds = set(base["seeds"])
         diffs = scenario_differences(_without_seed(base.get("as_run", {})), _without_seed(cur["as_run"]))
         entry = {"missing": False, "scenario_differs": [d["key"] for d in diffs],
-                 "seeds": [k for k in cur["seeds"] if k in set(base["seeds"])], "metrics": {}}
+                 "seeds": [k for k in cur["seeds"] if k in base_seeds], "metrics": {}}
         for metric, info in METRICS.items():
             if info.better is None:
                 continue
