@@ -25,6 +25,8 @@ from .errors import ConfigError, HylosError
 from .sweep.gates import PER_RUN, GateResult, judge, seed_overrides
 
 JSON_FORMAT = "hylos-sim check 1"
+TABLE_HEAD = ["scenario", "bound", "statistic", "limit", "value", "result", "worst seed"]
+BASELINE_LIMIT = 256 << 20  # bytes: a baseline file larger than this is refused (10 000 seeds of nine scenarios fit)
 JOBS_PER_WORKER = 4  # batches a worker gets at least (smaller batches where needed): the load balances
 
 
@@ -112,8 +114,7 @@ def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str
         if not (sc.bounds.max or sc.bounds.min or sc.bounds.seeds):
             raise ConfigError(str(path), "bounds", "has no bounds to check: give [bounds.max], [bounds.min] or [bounds.seeds]")
         c = ScenarioCheck(label, path, sc, list(range(n)), dict(overrides), sets=list(sets) if sets is not None else None)
-        for k in c.seeds:
-            load_scenario(path, c.point(k))  # a seed's overrides must make a scenario too
+        load_scenario(path, c.point(c.seeds[-1]))  # the seeds differ only in a seed: the largest must make a scenario too
         checks.append(c)
     names: dict[str, str] = {}
     for c in checks:
@@ -243,7 +244,7 @@ def table_rows(checks: list[ScenarioCheck]) -> list[list[str]]:
         for k, why in c.stopped():
             rows.append([c.name, "run", "stopped", "", why.splitlines()[0][:60], "STOP", str(k)])
         if c.baseline and not c.baseline.get("missing"):
-            worse = [m for m, r in c.baseline["metrics"].items() if r["change"] == "worse"]
+            worse = regressions(c)
             better = [m for m, r in c.baseline["metrics"].items() if r["change"] == "better"]
             rows.append([c.name, "baseline", "paired", "no regression", f"{len(worse)} worse, {len(better)} better",
                          "FAIL" if worse else "pass", ""])
@@ -251,10 +252,12 @@ def table_rows(checks: list[ScenarioCheck]) -> list[list[str]]:
 
 
 def format_table(rows: list[list[str]]) -> str:
-    head = ["scenario", "bound", "statistic", "limit", "value", "result", "worst seed"]
-    widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
-    line = lambda r: "  ".join(v.ljust(w) if i < 5 else v.rjust(w) if i == 6 else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths)))  # noqa: E731
-    return "\n".join([line(head), line(["-" * w for w in widths])] + [line(r) for r in rows])
+    widths = [max(len(r[i]) for r in rows + [TABLE_HEAD]) for i in range(len(TABLE_HEAD))]
+
+    def line(r: list[str]) -> str:  # the worst seed (the last column) right-aligned, the rest left
+        return "  ".join(v.rjust(w) if i == len(widths) - 1 else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths)))
+
+    return "\n".join([line(TABLE_HEAD), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
 def regressions(c: ScenarioCheck) -> list[tuple[str, dict]]:
@@ -306,12 +309,11 @@ def _rec_line(c: ScenarioCheck, seed: int) -> str:
 
 def markdown(checks: list[ScenarioCheck], status: str, seconds: float) -> str:
     rows = table_rows(checks)
-    head = ["scenario", "bound", "statistic", "limit", "value", "result", "worst seed"]
     failing = [r for r in rows if r[5] != "pass"]
     out = [f"## hylos-sim check: {status}", "",
            f"{len(checks)} scenario(s), {sum(len(c.seeds) for c in checks)} run(s), {len(rows)} check(s), "
            f"{len(failing)} failing; {seconds:.0f} s.", "",
-           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+           "| " + " | ".join(TABLE_HEAD) + " |", "|" + "---|" * len(TABLE_HEAD)]
     out += ["| " + " | ".join(v.replace("|", "\\|") for v in r) + " |" for r in rows]
     fails = [(c, g) for c in checks for g in c.gates if not g.passed]
     if fails:
@@ -348,7 +350,7 @@ def json_report(checks: list[ScenarioCheck], status: str, code: int, seconds: fl
 def command(args) -> int:
     """``hylos-sim check``: the CLI's entry (cli.py parses the arguments)."""
     from .config import parse_override
-    from .files import check_output, write_text
+    from .files import check_output, write_json, write_text
     from .sweep import batches
     from .version import versions
 
@@ -361,16 +363,13 @@ def command(args) -> int:
     for flag, path in outputs:
         if path and path != "-":
             check_output(path, flag)
-    if args.baseline and args.save_baseline:
-        raise HylosError("--baseline and --save-baseline: give one (save a baseline on main, compare a change with it)")
     if [p for _, p in outputs].count("-") > 1:
         raise HylosError("only one of --junit, --markdown, --json, --save-baseline can be - (standard output)")
     base = _read_baseline(Path(args.baseline)) if args.baseline else None
     checks = prepare(args.scenarios, args.seeds, overrides, args.set or [])
     out_dir = Path(args.out)
-    if not args.no_rrd:
-        if out_dir.exists() and not out_dir.is_dir():
-            raise HylosError(f"--out {out_dir}: is a file, not a folder for the recordings")
+    if not args.no_rrd and out_dir.exists() and not out_dir.is_dir():
+        raise HylosError(f"--out {out_dir}: is a file, not a folder for the recordings")
     report = sys.stderr if "-" in [p for _, p in outputs] else sys.stdout
     total = sum(len(c.seeds) for c in checks)
     if not args.quiet:
@@ -395,7 +394,8 @@ def command(args) -> int:
     code = 3 if stopped else 1 if broken else 0
     status = {0: "passed", 1: "failed", 3: "a run stopped"}[code]
     print(format_table(table_rows(checks)), file=report)
-    notes = _baseline_notes(checks, base, versions()) if base is not None else []
+    v = versions()
+    notes = _baseline_notes(checks, base, v) if base is not None else []
     notes += [f"{c.name}: seed {k}'s recording was not made ({why})" for c in checks for k, why in c.record_errors.items()]
     for line in notes:
         print(f"note: {line}", file=report)
@@ -409,30 +409,18 @@ def command(args) -> int:
     n_gates = sum(len(c.gates) for c in checks)
     print(f"hylos-sim check: {status}: {n_gates - len(fails)} of {n_gates} gates held over {total} run(s) "
           f"of {len(checks)} scenario(s) in {seconds:.1f} s", file=report)
-    v = versions()
     if args.junit:
-        _write(args.junit, junit_xml(checks, seconds).decode() + "\n", "--junit", write_text)
+        write_text(args.junit, junit_xml(checks, seconds).decode() + "\n", "--junit")
     if args.markdown:
-        _write(args.markdown, markdown(checks, status, seconds), "--markdown", write_text)
+        write_text(args.markdown, markdown(checks, status, seconds), "--markdown")
     if args.json:
-        data = json_report(checks, status, code, seconds, v, base.get("versions") if base else None)
-        _write(args.json, json.dumps(data, indent=2, sort_keys=True) + "\n", "--json", write_text)
+        write_json(args.json, json_report(checks, status, code, seconds, v, base.get("versions") if base else None))
     if args.save_baseline:
+        from .sim.metrics import finite_or_none
         from .sweep.baseline import baseline_data
 
-        data = baseline_data([_summary(c) for c in checks], v)
-        _write(args.save_baseline, json.dumps(_finite(data), indent=2, sort_keys=True) + "\n", "--save-baseline", write_text)
+        write_json(args.save_baseline, finite_or_none(baseline_data([_summary(c) for c in checks], v)), "--save-baseline")
     return code
-
-
-def _write(path: str, text: str, flag: str, write_text) -> None:
-    write_text(Path(path), text, flag)
-
-
-def _finite(data):
-    from .sim.metrics import finite_or_none
-
-    return finite_or_none(data)
 
 
 def _summary(c: ScenarioCheck) -> dict:
@@ -442,16 +430,20 @@ def _summary(c: ScenarioCheck) -> dict:
 def _read_baseline(path: Path) -> dict:
     from .sweep.baseline import load_baseline
 
+    from .files import read_regular
+
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_regular(path, BASELINE_LIMIT).decode("utf-8")
     except FileNotFoundError:
         raise HylosError(f"--baseline {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: not a regular file, or too large
         raise HylosError(f"--baseline {path}: cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise HylosError(f"--baseline {path}: not JSON ({exc})") from None
+    except RecursionError:
+        raise HylosError(f"--baseline {path}: nested too deep to be a baseline") from None
     return load_baseline(data, str(path))
 
 

@@ -2,6 +2,7 @@
 exit codes (the judgement itself: tests/test_gates.py)."""
 
 import json
+import os
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -94,6 +95,21 @@ def test_exit_codes_bad_input_and_a_stopped_run(cli, tmp_path):
     data = json.loads((tmp_path / "c.json").read_text())
     assert code == 3 and data["status"] == "a run stopped"
     assert all("boom" in r["error"] for r in data["scenarios"]["flat_line"]["runs"])
+
+
+@pytest.mark.parametrize("make, why", [
+    (lambda p: p.write_text("[" * 5000), "nested too deep"),
+    (lambda p: os.mkfifo(p), "is a FIFO, not a regular file"),  # read without waiting for a writer
+    (None, "is a device, not a regular file"),  # /dev/zero: never read to an end
+])
+def test_a_baseline_is_read_bounded_and_only_from_a_regular_file(cli, tmp_path, make, why):
+    path = tmp_path / "b.json"
+    if make is None:
+        path = "/dev/zero"
+    else:
+        make(path)
+    code, _, err = cli("check", "flat_line", "--baseline", path)
+    assert code == 2 and why in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("args, why", [
