@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 import bench_sweep as bs
-from hylos_sim.check import prepare
+from hylos_sim.gating.check import prepare
 from hylos_sim.sweep.batches import cores
 
 

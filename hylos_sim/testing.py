@@ -12,7 +12,7 @@ A test module of your own::
 ``pytest --junitxml=out.xml`` then reports a testcase per scenario. :func:`assert_gates` runs the
 scenario over its seeds (its ``bounds.seeds.count``, or ``seeds``) on the same lock-step batches as
 ``hylos-sim check``, and fails with every broken gate in the message, each with the command that runs
-its worst seed again. The same judgement as ``hylos-sim check`` (:mod:`hylos_sim.check`).
+its worst seed again. The same judgement as ``hylos-sim check`` (:mod:`hylos_sim.gating.check`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from .check import ScenarioCheck, prepare, run_all
+from .gating.check import ScenarioCheck, prepare, run_all
 
 
 def scenarios(items: list[str] | None = None) -> list:
@@ -28,14 +28,14 @@ def scenarios(items: list[str] | None = None) -> list:
     scenario's name as the test id."""
     import pytest
 
-    from .check import resolve
+    from .gating.check import resolve
 
     return [pytest.param(label, id=path.stem) for label, path in resolve(list(items or []))]
 
 
 def run_gates(scenario: str | Path, seeds: int | None = None, overrides: dict[str, Any] | None = None,
               workers: int | None = None) -> ScenarioCheck:
-    """Run one scenario over its seeds and judge its gates; the :class:`~hylos_sim.check.ScenarioCheck`."""
+    """Run one scenario over its seeds and judge its gates; the :class:`~hylos_sim.gating.check.ScenarioCheck`."""
     (check,) = prepare([str(scenario)], seeds, dict(overrides or {}))
     run_all([check], workers=workers)
     return check

@@ -141,7 +141,7 @@ def test_list_metrics_aligns_its_columns_and_names_each_direction(cli):
 
 
 def test_the_metrics_table_leaves_out_another_plants_metrics():
-    from hylos_sim.cli import format_metrics
+    from hylos_sim.commands.common import format_metrics
     from hylos_sim.sim.metrics import DC_METRICS
 
     metrics = {"roll_error_max_deg": 1.0, **{k: float("nan") for k in DC_METRICS}}

@@ -9,8 +9,8 @@ from scipy.stats import binom
 
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario
 from hylos_sim.sim.config import ExceedGate, SeedGates
-from hylos_sim.sweep import baseline as bl
-from hylos_sim.sweep.gates import PER_RUN, exceed_test, judge, seed_overrides, statistic
+from hylos_sim.gating import baseline as bl
+from hylos_sim.gating.gates import PER_RUN, exceed_test, judge, seed_overrides, statistic
 
 
 def _scenario(bmax=None, bmin=None, **seeds):

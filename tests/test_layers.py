@@ -64,7 +64,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("record", ("hylos_sim.record",)),  # Rerun telemetry, reading back, video
     ("scenario", ("hylos_sim.scenario",)),  # the typed scenario: every layer's config in one
     ("sweep", ("hylos_sim.sweep",)),  # many points; the runs are handed in from above
-    ("composition", ("hylos_sim.run", "hylos_sim.report", "hylos_sim.check", "hylos_sim.controller_check",
+    # gating sits in the composition layer until its runs are handed in from above (as the sweep's are)
+    ("composition", ("hylos_sim.run", "hylos_sim.report", "hylos_sim.gating", "hylos_sim.commands",
                      "hylos_sim.testing", "hylos_sim.cli", "hylos_sim.__main__")),  # the run path and the commands
 ]
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hylos_sim.cli import main, real_time
+from hylos_sim.cli import main
+from hylos_sim.commands.common import real_time
 from hylos_sim.errors import ConfigError
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict
 from test_scenario import MINIMAL
@@ -357,7 +358,7 @@ def broken(tmp_path_factory):
     ("JustInTime", set()),
 ])
 def test_check_controller_fails_exactly_the_checks_a_broken_controller_breaks(broken, cls, failing):
-    from hylos_sim.controller_check import check_controller, report
+    from hylos_sim.gating.controller_check import check_controller, report
 
     where, sc, clock = broken
     heading, checks = check_controller(f"onramp_broken:{cls}", sc, clock=clock)
@@ -486,7 +487,7 @@ def test_plot_without_matplotlib_is_refused_before_any_run(tmp_path, capsys, mon
 def test_check_controller_on_a_scenario_naming_the_class_that_cannot_be_built(broken):
     """The recording run builds the scenario's own controller too: when that is the one checked
     and it cannot be built, the report says so (exit 1), as for any other scenario."""
-    from hylos_sim.controller_check import check_controller, report
+    from hylos_sim.gating.controller_check import check_controller, report
 
     where, _, clock = broken
     sc = load_scenario(where / "small.toml", {"controller.class": "onramp_broken:NoBuild", "controller.search_path": str(where)})

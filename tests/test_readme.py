@@ -336,7 +336,7 @@ def _children_cpu() -> float:
 def every_scenario_held_its_gates(step: Step, r) -> None:
     """``hylos-sim check`` with no names: every shipped scenario over its ``bounds.seeds.count`` (at
     least 20) seeds, each judged on every seed and on its median, and every gate held."""
-    from hylos_sim.check import resolve
+    from hylos_sim.gating.check import resolve
     from hylos_sim.scenario import load_scenario
 
     counts = {path.stem: load_scenario(path).bounds.seeds.count for _, path in resolve([])}

@@ -22,10 +22,10 @@ from typing import Callable
 
 import numpy as np
 
-from .control.loading import build_controller, load_controller_class
-from .control.ports import ControllerOutputError, Measurement, as_output
-from .errors import ConfigError, SimulationError
-from .scenario import Scenario
+from ..control.loading import build_controller, load_controller_class
+from ..control.ports import ControllerOutputError, Measurement, as_output
+from ..errors import ConfigError, SimulationError
+from ..scenario import Scenario
 
 RECORDED_S = 3.0  # s of the scenario run to record measurements from
 N_SYNTHETIC = 40  # synthetic measurements
@@ -99,7 +99,7 @@ def recorded_measurements(sc: Scenario, seconds: float = RECORDED_S):
     """(measurements, the simulation): what the sensors read in the first ``seconds`` of the
     scenario run with its own controller (fewer if that run stops; none if it cannot be built,
     which is the check's to report when it is the controller checked)."""
-    from .sim.simulation import Simulation
+    from ..sim.simulation import Simulation
 
     sim = Simulation(sc, controller=_Still())
     context = {"params": sim.params, "path": sim.path, "dt": 1.0 / sc.run.control_rate}

@@ -11,7 +11,7 @@ Two kinds of gate:
 A run without a value for a metric (NaN: it stopped before the settle time, or the metric is
 undefined for it) counts as the worst possible value: it breaks every gate that it takes part in.
 Everything here is plain numpy and scipy on per-seed metrics; running the seeds is the caller's job
-(:mod:`hylos_sim.check`).
+(:mod:`hylos_sim.gating.check`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,280 @@
+"""``hylos-sim check``: scenarios over seeds, judged by their gates, for CI (docs/gates.md, docs/ci.md).
+
+Every scenario named (default: every shipped one) runs over N seeds on the sweep's lock-step
+batches (:mod:`.sweep.batches`), its per-run bounds are applied to every seed and its seed gates
+to the distribution (:mod:`.sweep.gates`), and, against a baseline, every metric is compared seed
+by seed (:mod:`.sweep.baseline`). The failing and the worst runs are run again with a recording
+(the simulation is deterministic: the same run), for ``hylos-sim inspect``.
+
+Exit codes: 0 every gate held (and no regression), 1 a gate broken or a regression, 2 bad input,
+3 a run stopped (NaN, instability, tipover, a controller that raised), 130 / 143 interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from ..errors import ConfigError, HylosError
+from .gates import GateResult, judge, seed_overrides
+
+BASELINE_LIMIT = 256 << 20  # bytes: a baseline file larger than this is refused (10 000 seeds of nine scenarios fit)
+JOBS_PER_WORKER = 4  # batches a worker gets at least (smaller batches where needed): the load balances
+
+
+@dataclass
+class ScenarioCheck:
+    """One scenario of a check: what ran (its seeds and rows) and how it was judged."""
+
+    label: str  # as the user named it (a shipped name, or a path): used in the reproduce command
+    path: Path
+    scenario: Any  # the Scenario, loaded with the check's overrides
+    seeds: list[int]
+    overrides: dict = field(default_factory=dict)  # the check's --set overrides
+    sets: list[str] | None = None  # the --set words as the user gave them (for the reproduce command)
+    rows: list[dict] = field(default_factory=list)  # a run's row per seed (sweep.runs), in seed order
+    gates: list[GateResult] = field(default_factory=list)
+    baseline: dict | None = None  # compare()'s entry for this scenario
+    recordings: dict[int, str] = field(default_factory=dict)  # seed -> .rrd
+    record_errors: dict[int, str] = field(default_factory=dict)  # seed -> why its recording was not made
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
+    @property
+    def metrics(self) -> list[dict]:
+        return [r.get("metrics") or {} for r in self.rows]
+
+    def point(self, seed: int) -> dict:
+        return {**self.overrides, **seed_overrides(self.scenario, seed)}
+
+    def stopped(self) -> list[tuple[int, str]]:
+        """(seed, why) of the runs that stopped early."""
+        return [(k, r["error"]) for k, r in zip(self.seeds, self.rows) if r.get("error")]
+
+    def reproduce(self, seed: int) -> str:
+        """The one command that runs seed ``seed`` again."""
+        given = self.sets if self.sets is not None else [f"{k}={_toml(v)}" for k, v in self.overrides.items()]
+        sets = given + [f"{k}={_toml(v)}" for k, v in seed_overrides(self.scenario, seed).items()]
+        return "hylos-sim run " + shlex.quote(self.label) + "".join(f" --set {shlex.quote(s)}" for s in sets)
+
+    def as_run(self) -> dict:
+        return self.scenario.as_run()
+
+
+def _toml(v: Any) -> str:
+    from ..config import _toml_value
+
+    return _toml_value(v)
+
+
+def resolve(items: list[str]) -> list[tuple[str, Path]]:
+    """Scenario files from names, files and folders (a folder: its ``*.toml``); none: every shipped one."""
+    from ..data import SCENARIO_DIR, scenario_path
+
+    if not items:
+        return [(p.stem, p) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
+    out: list[tuple[str, Path]] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(p.glob("*.toml"))
+            if not found:
+                raise HylosError(f"{item}: a folder with no scenario (*.toml) in it")
+            out += [(str(f), f) for f in found]
+        else:
+            out.append((item, Path(scenario_path(item))))
+    seen: dict[str, str] = {}
+    for label, path in out:
+        key = str(path.resolve())
+        if key in seen:
+            raise HylosError(f"{label}: named twice (also as {seen[key]})")
+        seen[key] = label
+    return out
+
+
+def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str] | None = None) -> list[ScenarioCheck]:
+    """Load every scenario with the overrides (bad input: one ConfigError line, before anything runs);
+    ``sets``: the overrides as the user typed them, for the reproduce commands."""
+    from ..scenario import load_scenario
+
+    checks = []
+    for label, path in resolve(items):
+        sc = load_scenario(path, overrides)
+        n = seeds if seeds is not None else (sc.bounds.seeds.count if sc.bounds.seeds is not None else 1)
+        if not (sc.bounds.max or sc.bounds.min or sc.bounds.seeds):
+            raise ConfigError(str(path), "bounds", "has no bounds to check: give [bounds.max], [bounds.min] or [bounds.seeds]")
+        c = ScenarioCheck(label, path, sc, list(range(n)), dict(overrides), sets=list(sets) if sets is not None else None)
+        load_scenario(path, c.point(c.seeds[-1]))  # the seeds differ only in a seed: the largest must make a scenario too
+        checks.append(c)
+    names: dict[str, str] = {}
+    for c in checks:
+        if c.name in names:
+            raise HylosError(f"{c.label}: scenario name {c.name!r} is also {names[c.name]}'s (results are keyed by name)")
+        names[c.name] = c.label
+    return checks
+
+
+def run_all(checks: list[ScenarioCheck], workers: int | None = None, batch: int | None = None,
+            progress: Callable[[int, int], None] | None = None) -> None:
+    """Every seed of every scenario, in lock-step batches on local worker processes."""
+    from ..run import run_batch
+    from ..sweep import batches
+    from ..sweep.executors import local_pool
+    from ..sweep.runs import failed_row
+
+    total = sum(len(c.seeds) for c in checks)
+    how = batches.plan(total, workers=workers, batch=batch)
+    size = how.batch if batch is not None else max(1, min(how.batch, math.ceil(total / (JOBS_PER_WORKER * how.workers))))
+    jobs = []
+    for c in checks:
+        points = [c.point(k) for k in c.seeds]
+        jobs += [(c, group) for group in batches.group(points, size)]
+    # longest first (LPT): the workers finish together instead of one long batch running alone at the end
+    jobs.sort(key=lambda j: -len(j[1]) * j[0].scenario.run.duration)
+    rows: dict[int, dict[int, dict]] = {id(c): {} for c in checks}
+    pool, close = local_pool(how.workers)
+    done, aborted = 0, True
+    try:
+        futures = {pool.submit(run_batch, str(c.path), group, None, how.nthread): (c, group) for c, group in jobs}
+        from concurrent.futures import as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        for fut in as_completed(futures):
+            c, group = futures[fut]
+            try:
+                got = fut.result()
+            except BrokenProcessPool:
+                got = [failed_row(p, "the run was lost: its worker process died") for p in group]
+            for row in got:
+                rows[id(c)][int(row["overrides"]["run.seed"])] = row
+            done += len(group)
+            if progress:
+                progress(done, total)
+        aborted = False
+    finally:
+        close(abort=aborted)
+    for c in checks:
+        c.rows = [rows[id(c)][k] for k in c.seeds]
+        c.gates = judge(c.scenario, c.seeds, c.metrics)
+
+
+def to_record(checks: list[ScenarioCheck]) -> list[tuple[ScenarioCheck, int]]:
+    """The runs to keep a recording of: each failing gate's worst seed and each stopped run, and
+    per scenario its worst seed by the platform's tilt (the largest max pitch or roll error)."""
+    out: list[tuple[ScenarioCheck, int]] = []
+    for c in checks:
+        want = [g.worst_seed for g in c.gates if not g.passed] + [k for k, _ in c.stopped()]
+        tilts = [_tilt(m) for m in c.metrics]
+        want.append(c.seeds[max(range(len(c.seeds)), key=tilts.__getitem__)])
+        for k in dict.fromkeys(want):
+            out.append((c, k))
+    return out
+
+
+def _tilt(m: dict) -> float:
+    """A run's largest max pitch or roll error; no value counts as the largest."""
+    vals = [v for v in (m.get("pitch_error_max_deg"), m.get("roll_error_max_deg")) if v is not None]
+    return max(vals) if vals else math.inf
+
+
+def record_again(runs: list[tuple[ScenarioCheck, int]], out_dir: Path, workers: int | None = None) -> None:
+    """Run again, with a recording, the runs listed (``<out_dir>/<scenario>-seed<k>.rrd``)."""
+    from ..files import check_output
+    from ..sweep import batches
+    from ..sweep.executors import local_pool
+
+    if not runs:
+        return
+    targets = [(c, k, out_dir / f"{c.name}-seed{k}.rrd") for c, k in runs]
+    for _, _, path in targets:
+        check_output(path, "--out", create_parent=True)
+    how = batches.plan(len(targets), workers=workers)
+    pool, close = local_pool(how.workers)
+    aborted = True
+    try:
+        futures = [(c, k, path, pool.submit(_record_one, str(c.path), c.point(k), str(path))) for c, k, path in targets]
+        for c, k, _path, fut in futures:
+            try:
+                written, why = fut.result()
+            except Exception as exc:  # a worker that died: the check's results stand, this recording does not
+                written, why = None, f"{type(exc).__name__}: {exc}"
+            if written:
+                c.recordings[k] = written
+            else:
+                c.record_errors[k] = why or "not written"
+        aborted = False
+    finally:
+        close(abort=aborted)
+
+
+def _record_one(scenario: str, overrides: dict, rrd: str) -> tuple[str | None, str | None]:
+    """One run with its recording, in a worker: (the recording's path, None), or (None, why not).
+    Never raises: a recording is a courtesy, the check's results do not depend on it."""
+    from ..scenario import load_scenario
+    from ..run import run_scenario
+
+    try:
+        out = run_scenario(load_scenario(scenario, overrides), rrd=rrd)
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    return (str(out.recording), None) if out.recording else (None, out.output_error or "not written")
+
+
+
+def summary(c: ScenarioCheck) -> dict:
+    return {"name": c.name, "as_run": c.as_run(), "seeds": c.seeds, "metrics": c.metrics}
+
+
+def read_baseline(path: Path) -> dict:
+    from .baseline import load_baseline
+
+    from ..files import read_regular
+
+    try:
+        text = read_regular(path, BASELINE_LIMIT).decode("utf-8")
+    except FileNotFoundError:
+        raise HylosError(f"--baseline {path}: no such file") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: not a regular file, or too large
+        raise HylosError(f"--baseline {path}: cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise HylosError(f"--baseline {path}: not JSON ({exc})") from None
+    except RecursionError:
+        raise HylosError(f"--baseline {path}: nested too deep to be a baseline") from None
+    return load_baseline(data, str(path))
+
+
+def baseline_notes(checks: list[ScenarioCheck], base: dict, now: dict) -> list[str]:
+    """What differs between this check and the baseline's, beyond the code: versions, scenarios, seeds."""
+    notes = []
+    diff = sorted(k for k in set(now) | set(base.get("versions", {})) if now.get(k) != base.get("versions", {}).get(k))
+    if diff:
+        notes.append("versions differ from the baseline's: " + ", ".join(
+            f"{k} {base.get('versions', {}).get(k, '(none)')} -> {now.get(k, '(none)')}" for k in diff))
+    for c in checks:
+        b = c.baseline or {}
+        if b.get("missing"):
+            notes.append(f"{c.name}: not in the baseline (not compared)")
+            continue
+        if b.get("scenario_differs"):
+            keys = b["scenario_differs"]
+            notes.append(f"{c.name}: the scenario differs from the baseline's at {', '.join(keys[:6])}"
+                         + (f" and {len(keys) - 6} more" if len(keys) > 6 else ""))
+        if len(b.get("seeds", [])) < len(c.seeds):
+            notes.append(f"{c.name}: {len(b.get('seeds', []))} of {len(c.seeds)} seeds are in the baseline (only those are compared)")
+    from .baseline import seeds_needed
+
+    compared = [c.baseline for c in checks if c.baseline and not c.baseline.get("missing")]
+    m = sum(len(b["metrics"]) for b in compared)
+    fewest = min((len(b["seeds"]) for b in compared), default=0)
+    if compared and fewest < seeds_needed(m):
+        notes.append(f"{fewest} paired seed(s) cannot show a change among {m} comparisons (Holm): "
+                     f"give at least {seeds_needed(m)} seeds (--seeds) to detect a regression")
+    return notes
