@@ -24,7 +24,7 @@ import numpy as np
 
 import bench_sweep as bs
 from hylos_sim.gating.check import prepare
-from hylos_sim.sweep.batches import cores
+from hylos_sim.campaign.batches import cores
 
 
 def main() -> None:

@@ -37,7 +37,7 @@ from hylos_sim import Simulation
 from hylos_sim.plant.model import build_model
 from hylos_sim.plant.sampling import SENSORS_OFF
 from hylos_sim.scenario import SCENARIO_DIR
-from hylos_sim.sweep.batches import cores
+from hylos_sim.campaign.batches import cores
 
 SCENARIO = SCENARIO_DIR / "paper_irregular.toml"
 _RUNS: list = []  # (model, bare model, start state, targets, steps): inherited by the forked replays

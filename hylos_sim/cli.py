@@ -109,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("--markdown", metavar="FILE", help="write a summary for a CI page")
     ck.add_argument("--json", metavar="FILE", help="write the results machine-readably (docs/gates.md)")
     ck.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    ck.add_argument("--address", metavar="ADDR", help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: local worker processes)")
     ck.add_argument("--out", metavar="DIR", default="check-results", help="folder for the recordings of the failing and worst runs (default: check-results)")
     ck.add_argument("--no-rrd", action="store_true", help="keep no recordings")
     ck.add_argument("--quiet", action="store_true", help="no banner and no progress line")

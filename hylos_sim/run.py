@@ -16,6 +16,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, Callable
 
+from .campaign.record import RunRecord
 from .errors import HylosError
 from .scenario import Scenario, load_scenario
 from .signals import EXIT_SIGINT as EXIT_INTERRUPTED
@@ -208,28 +209,28 @@ def render_run(sim: Simulation, path: str | Path, options: VideoOptions | None =
     return sinks.film_info
 
 
-# -- a sweep's runs: rows of its journal (hylos_sim.sweep.runs), made in its workers ---------------
+# -- a campaign's runs: records (hylos_sim.campaign.record), made in its workers ------------------
 
-def _rrd_of(rrd_dir: str | None, row: dict) -> Path | None:
-    return Path(rrd_dir) / f"{row['run_id']}.rrd" if rrd_dir else None
+def _rrd_of(rrd_dir: str | None, row: RunRecord) -> Path | None:
+    return Path(rrd_dir) / f"{row.run_id}.rrd" if rrd_dir else None
 
 
-def run_one(scenario: str, overrides: dict, rrd_dir: str | None = None) -> dict:
-    """One run of a sweep, in a worker: never raises; an error is recorded with the run."""
-    from .sweep.runs import error_row, fill_row, new_row
-
+def run_one(scenario: str, overrides: dict, rrd_dir: str | None = None) -> RunRecord:
+    """One run of a campaign, in a worker: never raises; an error is recorded with the run."""
     t0 = time.perf_counter()
-    row = new_row(overrides)
+    row = RunRecord.new(overrides)
     try:
-        fill_row(row, run_scenario(load_scenario(scenario, overrides), rrd=_rrd_of(rrd_dir, row)))
+        out = run_scenario(load_scenario(scenario, overrides), rrd=_rrd_of(rrd_dir, row))
+        row.fill(out)
+        row.output_error = out.output_error
     except Exception as exc:  # a crashing run is data, not the end of the sweep
-        error_row(row, exc)
-    row["passed"] = row["error"] is None and not row["failures"]
-    row["wall_s"] = time.perf_counter() - t0
+        row.raised(exc)
+    row.passed = row.error is None and not row.failures
+    row.wall_s = time.perf_counter() - t0
     return row
 
 
-def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nthread: int = 1) -> list[dict]:
+def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nthread: int = 1) -> list[RunRecord]:
     """The runs of ``points`` in lock-step (:class:`hylos_sim.sim.batch.LockStep`), in a worker; a
     row each, as :func:`run_one` makes it, each world's sinks those of a single run (:class:`Sinks`).
 
@@ -238,19 +239,18 @@ def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nth
     does not build, or a world that fails, is recorded with its error while the rest go on.
     """
     from .sim.batch import LockStep, WorldError
-    from .sweep.runs import error_row, fill_row, new_row
 
     t0 = time.perf_counter()
-    rows: list[dict[str, Any]] = []
+    rows: list[RunRecord] = []
     sims, built = [], []
     for p in points:
-        row = new_row(p)
+        row = RunRecord.new(p)
         rows.append(row)
         try:
             sims.append(Simulation(load_scenario(scenario, p)))
             built.append(row)
         except Exception as exc:  # a point that does not build is data, not the end of its batch
-            error_row(row, exc)
+            row.raised(exc)
     sinks: list[Sinks] = []
     try:
         sinks = [Sinks(s, _rrd_of(rrd_dir, row)) for s, row in zip(sims, built)]
@@ -258,20 +258,19 @@ def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nth
     except Exception:  # the batch itself failed (not one of its worlds): the runs one at a time instead
         for s in sinks:
             s.close("batch failed")
-        done = [run_one(scenario, row["overrides"], rrd_dir) for row in built]
-        by_id = {r["run_id"]: r for r in done}
-        return [by_id.get(r["run_id"], r) for r in rows]
+        done = [run_one(scenario, row.overrides, rrd_dir) for row in built]
+        by_id = {r.run_id: r for r in done}
+        return [by_id.get(r.run_id, r) for r in rows]
     wall = time.perf_counter() - t0
     for res, row, sink in zip(results, built, sinks):
         status = status_of(res)
         written, _, output_error = sink.close(status)
-        fill_row(row, RunOutcome(res, recording=written, status=status, wall=wall, output_error=output_error))
-        if output_error is not None:  # the run's results stand; its recording is missing, and the row says why
-            row["output_error"] = output_error
+        row.fill(RunOutcome(res, recording=written, status=status, wall=wall, output_error=output_error))
+        row.output_error = output_error  # the run's results stand; its recording is missing, and the row says why
         if isinstance(res.error, WorldError):  # as run_one reports an exception from inside a run
-            row["error"], row["traceback"] = res.error.what, res.error.traceback
+            row.error, row.traceback = res.error.what, res.error.traceback
     for row in rows:
-        row["passed"] = row["error"] is None and not row["failures"]
-        row["wall_s"] = wall  # the batch's: its runs ran together
-        row["batch"] = len(points)
+        row.passed = row.error is None and not row.failures
+        row.wall_s = wall  # the batch's: its runs ran together
+        row.batch = len(points)
     return rows

@@ -36,8 +36,10 @@ def scenarios(items: list[str] | None = None) -> list:
 def run_gates(scenario: str | Path, seeds: int | None = None, overrides: dict[str, Any] | None = None,
               workers: int | None = None) -> ScenarioCheck:
     """Run one scenario over its seeds and judge its gates; the :class:`~hylos_sim.gating.check.ScenarioCheck`."""
+    from .run import run_batch
+
     (check,) = prepare([str(scenario)], seeds, dict(overrides or {}))
-    run_all([check], workers=workers)
+    run_all([check], run_batch, workers=workers)
     return check
 
 

@@ -6,7 +6,7 @@ from hylos_sim import Simulation
 from hylos_sim.scenario import SCENARIO_DIR, load_scenario
 from hylos_sim.sim.batch import run_lockstep
 from hylos_sim.run import run_batch, run_one
-from hylos_sim.sweep.batches import group, plan
+from hylos_sim.campaign.batches import group, plan
 
 IRREGULAR = SCENARIO_DIR / "paper_irregular.toml"
 POINTS = [{"run.duration": 2.0, "terrain.seed": 0}, {"run.duration": 2.0, "terrain.seed": 1},

@@ -133,7 +133,7 @@ def test_1_a_scheduler_address_that_is_not_dask_is_given_up_on():
     """An HTTP server accepts the connection but never speaks Dask: bounded by the timeout."""
     from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 
-    from hylos_sim.sweep.executors import remote_executor
+    from hylos_sim.campaign.executors import remote_executor
 
     class Quiet(SimpleHTTPRequestHandler):
         def log_message(self, *args):

@@ -63,9 +63,10 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("sim", ("hylos_sim.sim",)),  # the closed loop, its logs, the metrics
     ("record", ("hylos_sim.record",)),  # Rerun telemetry, reading back, video
     ("scenario", ("hylos_sim.scenario",)),  # the typed scenario: every layer's config in one
+    ("campaign", ("hylos_sim.campaign",)),  # runs in lock-step batches on an executor; the runner handed in from above
     ("sweep", ("hylos_sim.sweep",)),  # many points; the runs are handed in from above
-    # gating sits in the composition layer until its runs are handed in from above (as the sweep's are)
-    ("composition", ("hylos_sim.run", "hylos_sim.report", "hylos_sim.gating", "hylos_sim.commands",
+    ("gating", ("hylos_sim.gating",)),  # scenarios over seeds judged by their gates; the runs handed in from above
+    ("composition", ("hylos_sim.run", "hylos_sim.report", "hylos_sim.commands",
                      "hylos_sim.testing", "hylos_sim.cli", "hylos_sim.__main__")),  # the run path and the commands
 ]
 

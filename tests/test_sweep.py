@@ -124,7 +124,7 @@ def test_the_cli_runs_the_batches_on_the_threads_its_plan_gives(tmp_path, monkey
     """--workers 1 leaves the other cores to the batch's physics threads: the plan the CLI prints is
     the one the runs get (execute is not to plan again without the workers)."""
     from hylos_sim import cli
-    from hylos_sim.sweep import batches
+    from hylos_sim.campaign import batches
 
     seen = {}
 
@@ -207,7 +207,7 @@ def test_a_sweep_by_address_runs_on_the_scheduler_and_puts_the_loggers_back(tmp_
 
     from distributed import LocalCluster
 
-    from hylos_sim.sweep.executors import QUIET_LOGGERS, remote_executor
+    from hylos_sim.campaign.executors import QUIET_LOGGERS, remote_executor
 
     spec = load_sweep(sweep_file(tmp_path, '"run.seed" = [1, 2]'))
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",

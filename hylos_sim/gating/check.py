@@ -1,9 +1,9 @@
 """``hylos-sim check``: scenarios over seeds, judged by their gates, for CI (docs/gates.md, docs/ci.md).
 
-Every scenario named (default: every shipped one) runs over N seeds on the sweep's lock-step
-batches (:mod:`.sweep.batches`), its per-run bounds are applied to every seed and its seed gates
-to the distribution (:mod:`.sweep.gates`), and, against a baseline, every metric is compared seed
-by seed (:mod:`.sweep.baseline`). The failing and the worst runs are run again with a recording
+Every scenario named (default: every shipped one) runs over N seeds on the campaign engine
+(:mod:`hylos_sim.campaign`: lock-step batches on local processes or a Dask scheduler), its per-run
+bounds are applied to every seed and its seed gates to the distribution (:mod:`.gates`), and,
+against a baseline, every metric is compared seed by seed (:mod:`.baseline`). The failing and the worst runs are run again with a recording
 (the simulation is deterministic: the same run), for ``hylos-sim inspect``.
 
 Exit codes: 0 every gate held (and no regression), 1 a gate broken or a regression, 2 bad input,
@@ -17,13 +17,14 @@ import math
 import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
+from ..campaign import Run, RunRecord
+from ..campaign.engine import Runner
 from ..errors import ConfigError, HylosError
 from .gates import GateResult, judge, seed_overrides
 
 BASELINE_LIMIT = 256 << 20  # bytes: a baseline file larger than this is refused (10 000 seeds of nine scenarios fit)
-JOBS_PER_WORKER = 4  # batches a worker gets at least (smaller batches where needed): the load balances
 
 
 @dataclass
@@ -36,7 +37,7 @@ class ScenarioCheck:
     seeds: list[int]
     overrides: dict = field(default_factory=dict)  # the check's --set overrides
     sets: list[str] | None = None  # the --set words as the user gave them (for the reproduce command)
-    rows: list[dict] = field(default_factory=list)  # a run's row per seed (sweep.runs), in seed order
+    rows: list[RunRecord] = field(default_factory=list)  # a run's record per seed, in seed order
     gates: list[GateResult] = field(default_factory=list)
     baseline: dict | None = None  # compare()'s entry for this scenario
     recordings: dict[int, str] = field(default_factory=dict)  # seed -> .rrd
@@ -48,14 +49,14 @@ class ScenarioCheck:
 
     @property
     def metrics(self) -> list[dict]:
-        return [r.get("metrics") or {} for r in self.rows]
+        return [r.metrics or {} for r in self.rows]
 
     def point(self, seed: int) -> dict:
         return {**self.overrides, **seed_overrides(self.scenario, seed)}
 
     def stopped(self) -> list[tuple[int, str]]:
         """(seed, why) of the runs that stopped early."""
-        return [(k, r["error"]) for k, r in zip(self.seeds, self.rows) if r.get("error")]
+        return [(k, r.error) for k, r in zip(self.seeds, self.rows) if r.error]
 
     def reproduce(self, seed: int) -> str:
         """The one command that runs seed ``seed`` again."""
@@ -120,45 +121,25 @@ def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str
     return checks
 
 
-def run_all(checks: list[ScenarioCheck], workers: int | None = None, batch: int | None = None,
-            progress: Callable[[int, int], None] | None = None) -> None:
-    """Every seed of every scenario, in lock-step batches on local worker processes."""
-    from ..run import run_batch
-    from ..sweep import batches
-    from ..sweep.executors import local_pool
-    from ..sweep.runs import failed_row
+def runs_of(checks: list[ScenarioCheck], rrd_dir=None) -> list[tuple[ScenarioCheck, int, Run]]:
+    """Every seed of every scenario as the campaign's runs: (check, seed, run)."""
+    return [(c, k, Run(str(c.path), c.point(k), float(c.scenario.run.duration), rrd_dir)) for c in checks for k in c.seeds]
 
-    total = sum(len(c.seeds) for c in checks)
-    how = batches.plan(total, workers=workers, batch=batch)
-    size = how.batch if batch is not None else max(1, min(how.batch, math.ceil(total / (JOBS_PER_WORKER * how.workers))))
-    jobs = []
-    for c in checks:
-        points = [c.point(k) for k in c.seeds]
-        jobs += [(c, group) for group in batches.group(points, size)]
-    # longest first (LPT): the workers finish together instead of one long batch running alone at the end
-    jobs.sort(key=lambda j: -len(j[1]) * j[0].scenario.run.duration)
-    rows: dict[int, dict[int, dict]] = {id(c): {} for c in checks}
-    pool, close = local_pool(how.workers)
-    done, aborted = 0, True
-    try:
-        futures = {pool.submit(run_batch, str(c.path), group, None, how.nthread): (c, group) for c, group in jobs}
-        from concurrent.futures import as_completed
-        from concurrent.futures.process import BrokenProcessPool
 
-        for fut in as_completed(futures):
-            c, group = futures[fut]
-            try:
-                got = fut.result()
-            except BrokenProcessPool:
-                got = [failed_row(p, "the run was lost: its worker process died") for p in group]
-            for row in got:
-                rows[id(c)][int(row["overrides"]["run.seed"])] = row
-            done += len(group)
-            if progress:
-                progress(done, total)
-        aborted = False
-    finally:
-        close(abort=aborted)
+def run_all(checks: list[ScenarioCheck], runner: Runner, workers: int | None = None, batch: int | None = None,
+            address: str | None = None, progress: bool = False) -> None:
+    """Every seed of every scenario on the campaign engine (:func:`hylos_sim.campaign.execute`:
+    lock-step batches, longest first, on local worker processes or the Dask scheduler at
+    ``address``), then each scenario judged. ``runner``: the run path's
+    :func:`hylos_sim.run.run_batch`, handed in from above. A seed lost with a dead worker is run
+    again alone, once; lost again, it is a stopped run."""
+    from ..campaign import execute
+
+    todo = runs_of(checks)
+    records = execute([r for _, _, r in todo], runner, address=address, workers=workers, batch=batch, show=progress)
+    rows: dict[int, dict[int, RunRecord]] = {id(c): {} for c in checks}
+    for (c, k, _), record in zip(todo, records):
+        rows[id(c)][k] = record
     for c in checks:
         c.rows = [rows[id(c)][k] for k in c.seeds]
         c.gates = judge(c.scenario, c.seeds, c.metrics)
@@ -183,48 +164,39 @@ def _tilt(m: dict) -> float:
     return max(vals) if vals else math.inf
 
 
-def record_again(runs: list[tuple[ScenarioCheck, int]], out_dir: Path, workers: int | None = None) -> None:
-    """Run again, with a recording, the runs listed (``<out_dir>/<scenario>-seed<k>.rrd``)."""
+def record_again(runs: list[tuple[ScenarioCheck, int]], out_dir: Path, runner: Runner, workers: int | None = None,
+                 address: str | None = None) -> None:
+    """Run again, with a recording, the runs listed (``<out_dir>/<scenario>-seed<k>.rrd``), on the
+    campaign engine with the runner handed in (a record's recording is written as
+    ``<rrd_dir>/<run_id>.rrd``: a folder a scenario inside ``out_dir``, moved into place after).
+    A recording is a courtesy: one not made is noted (``record_errors``), the check's results stand."""
+    import os
+    import shutil
+
+    from ..campaign import execute
     from ..files import check_output
-    from ..sweep import batches
-    from ..sweep.executors import local_pool
 
     if not runs:
         return
     targets = [(c, k, out_dir / f"{c.name}-seed{k}.rrd") for c, k in runs]
     for _, _, path in targets:
         check_output(path, "--out", create_parent=True)
-    how = batches.plan(len(targets), workers=workers)
-    pool, close = local_pool(how.workers)
-    aborted = True
+    folders = {id(c): out_dir / f".recording-{c.name}" for c, _, _ in targets}
+    todo = [Run(str(c.path), c.point(k), float(c.scenario.run.duration), str(folders[id(c)])) for c, k, _ in targets]
+    for folder in folders.values():
+        folder.mkdir(exist_ok=True)
     try:
-        futures = [(c, k, path, pool.submit(_record_one, str(c.path), c.point(k), str(path))) for c, k, path in targets]
-        for c, k, _path, fut in futures:
-            try:
-                written, why = fut.result()
-            except Exception as exc:  # a worker that died: the check's results stand, this recording does not
-                written, why = None, f"{type(exc).__name__}: {exc}"
-            if written:
-                c.recordings[k] = written
+        records = execute(todo, runner, address=address, workers=workers, batch=1)
+        for (c, k, path), run, record in zip(targets, todo, records):
+            made = Path(str(run.rrd_dir)) / f"{record.run_id}.rrd" if record is not None else None
+            if made is not None and made.is_file() and record.output_error is None:
+                os.replace(made, path)
+                c.recordings[k] = str(path)
             else:
-                c.record_errors[k] = why or "not written"
-        aborted = False
+                c.record_errors[k] = (record.output_error or record.error if record is not None else None) or "not written"
     finally:
-        close(abort=aborted)
-
-
-def _record_one(scenario: str, overrides: dict, rrd: str) -> tuple[str | None, str | None]:
-    """One run with its recording, in a worker: (the recording's path, None), or (None, why not).
-    Never raises: a recording is a courtesy, the check's results do not depend on it."""
-    from ..scenario import load_scenario
-    from ..run import run_scenario
-
-    try:
-        out = run_scenario(load_scenario(scenario, overrides), rrd=rrd)
-    except Exception as exc:
-        return None, f"{type(exc).__name__}: {exc}"
-    return (str(out.recording), None) if out.recording else (None, out.output_error or "not written")
-
+        for folder in folders.values():
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def summary(c: ScenarioCheck) -> dict:

@@ -111,7 +111,7 @@ def json_report(checks: list[ScenarioCheck], status: str, code: int, seconds: fl
     scen = {}
     for c in checks:
         entry = {"source": str(c.path), "seeds": c.seeds,
-                 "runs": [{"seed": k, "metrics": r.get("metrics"), "error": r.get("error"), "failures": r.get("failures", [])}
+                 "runs": [{"seed": k, "metrics": r.metrics, "error": r.error, "failures": r.failures}
                           for k, r in zip(c.seeds, c.rows)],
                  "gates": [{"metric": g.metric, "statistic": g.statistic, "kind": g.kind, "limit": g.limit,
                             "value": g.value, "passed": g.passed, "worst_seed": g.worst_seed, "worst_value": g.worst_value,

@@ -1,24 +1,23 @@
-"""A sweep's orchestration: its points not yet done, in lock-step batches on an executor, each
-finished run appended to the journal as it comes back.
+"""A sweep's orchestration: its points not yet done, on the campaign engine
+(:func:`hylos_sim.campaign.execute`), each finished run appended to the journal as it comes back.
 
 The parts: :mod:`.spec` (the sweep file and its points), :mod:`.journal` (``runs.jsonl``),
-:mod:`.batches` (the batches and their plan), :mod:`.executors` (local processes or Dask),
-:mod:`.results` (the table and summary). The runs themselves are the run path's
-(:func:`hylos_sim.run.run_batch`), handed in by the command above.
+:mod:`.results` (the table and summary); the batches and executors are the campaign engine's
+(:mod:`hylos_sim.campaign`). The runs themselves are the run path's
+(:func:`hylos_sim.run.run_batch`), handed in from above.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import Executor, as_completed
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import Callable
 
+from ..campaign import ExecutorLost, Run, RunRecord, execute, run_id
 from ..files import lock_folder, unlock_folder
 from . import journal
-from .journal import LOST, sweep_identity
+from .journal import sweep_identity
 from .results import _jsonable, preload_writer
-from .runs import failed_row, run_id
 from .spec import Sweep
 
 
@@ -32,18 +31,18 @@ class SweepRun:
         self.log_path = self.out_dir / "runs.jsonl"
         self.identity = sweep_identity(sweep)
         self.redo: dict[str, int] = {}  # why finished rows are done again: "lost", "failed", "stale"
-        self._status: tuple[list[dict], list[str], dict[str, dict]] | None = None
+        self._status: tuple[list[dict], list[str], dict[str, RunRecord]] | None = None
 
-    def status(self) -> tuple[list[dict], list[str], dict[str, dict]]:
-        """The sweep's points, their run ids and the finished rows by run id (:meth:`done`), made
-        once for the command and the run that follows (the journal read once, each point's id
-        hashed once: a resume of 100k runs read and hashed them twice and six times)."""
+    def status(self) -> tuple[list[dict], list[str], dict[str, RunRecord]]:
+        """The sweep's points, their run ids and the finished records by run id (:meth:`done`),
+        made once for the command and the run that follows (the journal read once, each point's
+        id hashed once: a resume of 100k runs read and hashed them twice and six times)."""
         if self._status is None:
             points = self.sweep.points()
             self._status = (points, [run_id(p) for p in points], self.done())
         return self._status
 
-    def done(self) -> dict[str, dict]:
+    def done(self) -> dict[str, RunRecord]:
         """Runs already finished (an interrupted sweep's), by run id, read in one pass.
 
         A line that is not a run's row (not JSON, not UTF-8, a row without its keys, a run id
@@ -61,99 +60,72 @@ class SweepRun:
                 del out[rid]
         return out
 
-    def _redo(self, row: dict) -> str:
+    def _redo(self, row: RunRecord) -> str:
         """Why a finished row is not reused ("" : it is)."""
-        if row.get("lost") or str(row.get("error") or "").startswith(LOST):
+        if row.is_lost():
             return "lost"
-        if row.get("identity", self.identity) != self.identity:  # none: a row from before identities, reused
+        if (row.identity or self.identity) != self.identity:  # none: a row from before identities, reused
             return "stale"
-        if self.retry_failed and row.get("error"):
+        if self.retry_failed and row.error:
             return "failed"
         return ""
 
-    def execute(self, executor: Executor, run_batch: Callable[[str, list[dict], str | None, int], list[dict]],
-                progress: Callable[[int, int, dict], None] | None = None,
-                batch: int | None = None, nthread: int | None = None) -> list[dict]:
-        """Run the points not yet done, in lock-step batches (:mod:`.batches`): ``batch`` runs a
-        batch (default: :func:`.batches.plan` for this machine), ``nthread`` physics threads each.
-        ``run_batch(scenario, points, rrd_dir, nthread)`` runs a batch in a worker and returns its
-        rows: the run path's :func:`hylos_sim.run.run_batch`, handed in by the command above (a
-        module-level function: the executor pickles it by name).
-        The output folder is locked meanwhile (:func:`hylos_sim.files.lock_folder`)."""
+    def runs(self, points: list[dict]) -> list[Run]:
+        """The points as the campaign's runs (the sweep's scenario; --rrd: into ``<out>/rrd``)."""
+        rrd_dir = str(self.out_dir / "rrd") if self.rrd else None
+        # only the durations' ratios matter (the batches' order, the ETA): a sweep that does not vary
+        # run.duration runs every point for as long, whatever the scenario says
+        return [Run(str(self.sweep.scenario), p, _seconds(p.get("run.duration", 1.0)), rrd_dir) for p in points]
+
+    def execute(self, executor: Executor | None, run_batch: Callable[[str, list[dict], str | None, int], list[RunRecord]],
+                progress: Callable[[int, int, RunRecord], None] | None = None,
+                batch: int | None = None, nthread: int | None = None) -> list[RunRecord]:
+        """Run the points not yet done on the campaign engine: ``batch`` runs a batch at most
+        (default: :func:`hylos_sim.campaign.plan` for this machine), ``nthread`` physics threads
+        each. ``run_batch(scenario, points, rrd_dir, nthread)`` runs a batch in a worker and returns
+        its records: the run path's :func:`hylos_sim.run.run_batch`, handed in from above (a
+        module-level function: the executor pickles it by name). ``executor`` None: a local pool,
+        opened and closed here. The output folder is locked meanwhile
+        (:func:`hylos_sim.files.lock_folder`)."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         locked = lock_folder(self.out_dir)  # two sweeps into one folder ran every run twice
         try:
             return self._execute(executor, run_batch, progress, batch, nthread)
         finally:
-            if locked:  # taken here (the CLI takes it for the whole command)
+            if locked:  # taken here (the command takes it for the whole sweep)
                 unlock_folder(self.out_dir)
 
-    def _execute(self, executor, run_batch, progress, batch, nthread) -> list[dict]:
-        from . import batches, executors
-
+    def _execute(self, executor, run_batch, progress, batch, nthread) -> list[RunRecord]:
         points, ids, finished = self.status()
         self._status = None  # another execute reads the journal again
         todo = [p for p, rid in zip(points, ids) if rid not in finished]
-        rrd_dir = str(self.out_dir / "rrd") if self.rrd else None
-        if rrd_dir:
-            Path(rrd_dir).mkdir(exist_ok=True)
+        if self.rrd:
+            (self.out_dir / "rrd").mkdir(exist_ok=True)
         rows = dict(finished)
-        how = batches.plan(len(todo), batch=batch)
         journal.repair(self.log_path)
-        futures: dict = {}
-        try:
-            for group in batches.group(todo, how.batch):
-                futures[executor.submit(run_batch, str(self.sweep.scenario), group, rrd_dir, nthread or how.nthread)] = group
-        except Exception as exc:  # the executor went away before the batches were all given to it
-            self._gone(executor, exc, ids, rows)
-            raise
-        # after the submits: a local pool forks its workers at the first, and a fork must not catch
-        # another thread inside an import (the child would inherit its module locks held)
-        writer = preload_writer()
         k = 0
-        lost: list[dict] = []  # points of batches that died with a broken local pool
         with self.log_path.open("a") as log:
-            def keep(row: dict) -> None:
+            def keep(_i: int, row: RunRecord) -> None:
                 nonlocal k
                 k += 1
-                row["identity"] = self.identity
+                row.identity = self.identity
                 journal.append(log, row, default=_jsonable)
-                rows[row["run_id"]] = row
+                rows[row.run_id] = row
                 if progress:
                     progress(len(finished) + k, len(points), row)
 
-            for fut in as_completed(futures):
-                try:
-                    batch_rows = fut.result()
-                except BrokenProcessPool:  # a local worker died: every batch in flight fails with it
-                    lost.extend(futures[fut])
-                    continue
-                except Exception as exc:  # the batch killed its worker (KilledWorker) or was lost: recorded, the sweep goes on
-                    self._gone(executor, exc, ids, rows)  # unless the executor itself is gone
-                    batch_rows = [failed_row(p, f"{LOST}: {type(exc).__name__}: {exc}") for p in futures[fut]]
-                for row in batch_rows:
-                    keep(row)
-            # the innocent and the guilty: each lost point again, alone in a fresh worker process
-            writer.join()  # before forking again
-            for point in lost:
-                pool, close = executors.local_pool(1)
-                try:
-                    (row,) = pool.submit(run_batch, str(self.sweep.scenario), [point], rrd_dir, 1).result()
-                except BrokenProcessPool:
-                    row = failed_row(point, f"{LOST}: it killed its worker process (run alone, it did again)")
-                finally:
-                    close()
-                keep(row)
+            try:
+                execute(self.runs(todo), run_batch, executor=executor, batch=batch, nthread=nthread,
+                        on_record=keep, preload=preload_writer)
+            except ExecutorLost as exc:  # the finished rows are kept: a resume does the rest
+                done = sum(1 for rid in ids if rid in rows)
+                raise ExecutorLost(f"{exc}; {done} of {len(ids)} runs finished, kept in {self.log_path}: "
+                                   "run the sweep again to do the rest") from None
         return [rows[rid] for rid in ids if rid in rows]
 
-    def _gone(self, executor, exc: BaseException, ids: list[str], rows: dict) -> None:
-        """Stop the sweep with one line (:class:`.executors.ExecutorLost`, exit 3) when ``exc``
-        means the executor itself is gone (a Dask scheduler lost): its batches not done are not
-        recorded, so a resume runs them (as it does a lost row), and the finished rows are kept."""
-        from .executors import ExecutorLost, lost
 
-        why = lost(executor, exc)
-        if why:
-            done = sum(1 for rid in ids if rid in rows)
-            raise ExecutorLost(f"{why}; {done} of {len(ids)} runs finished, kept in {self.log_path}: "
-                               "run the sweep again to do the rest") from None
+def _seconds(v) -> float:
+    try:
+        return max(float(v), 1e-3)
+    except (TypeError, ValueError):  # a bad value is the run's to report
+        return 1.0

@@ -1,5 +1,5 @@
-"""A sweep's journal, ``runs.jsonl`` in its output folder: a row a finished run, appended as it
-comes back, so that an interrupted sweep resumes without redoing it. What a row's results depend
+"""A sweep's journal, ``runs.jsonl`` in its output folder: a row a finished run (a
+:class:`hylos_sim.campaign.RunRecord`'s JSON), appended as it comes back, so that an interrupted sweep resumes without redoing it. What a row's results depend
 on besides its overrides (:func:`sweep_identity`), how a line is read back (:func:`parse_row`),
 the whole journal read in one pass (:func:`read_rows`) and a torn last line cut (:func:`repair`).
 """
@@ -12,11 +12,10 @@ from pathlib import Path
 
 from ..errors import HylosError
 from ..files import read_regular
-from .runs import run_id
+from ..campaign.record import LOST, RunRecord, run_id  # noqa: F401 (LOST: how a lost run's error starts)
 from .spec import Sweep
 
 RUNS_LOG_LIMIT = 1 << 30  # bytes of runs.jsonl read back (a row is about 2 KB: 100k runs take 0.2 GiB)
-LOST = "the run was lost"  # how a lost run's error starts: it is done again on resume
 
 
 FILE_KEYS = ("controller.class", "controller.search_path", "terrain.name", "terrain.file")  # keys that name input files
@@ -47,41 +46,24 @@ def sweep_identity(sweep: Sweep) -> str:
     return h.hexdigest()[:12]
 
 
-ROW_KEYS = {"run_id": str, "overrides": dict, "metrics": dict, "failures": list, "passed": bool}
-
-
-def parse_row(line: bytes) -> tuple[dict | None, str]:
-    """A runs.jsonl line as a row, or (None, why not)."""
+def parse_row(line: bytes) -> tuple[RunRecord | None, str]:
+    """A runs.jsonl line as a record (:meth:`RunRecord.from_json`), or (None, why not)."""
     try:
         row = json.loads(line.decode("utf-8"))
     except UnicodeDecodeError:
         return None, "not UTF-8"
     except json.JSONDecodeError:
         return None, "not JSON (torn or corrupt)"
-    if not isinstance(row, dict):
-        return None, "not a JSON object"
-    for key, tp in ROW_KEYS.items():
-        if not isinstance(row.get(key), tp):
-            return None, f"no {key!r}" if key not in row else f"{key!r} is not a {tp.__name__}"
-    if "error" in row and not (row["error"] is None or isinstance(row["error"], str)):
-        return None, "'error' is not a string"
-    row.setdefault("error", None)
-    row.setdefault("wall_s", 0.0)
-    if not isinstance(row["wall_s"], (int, float)) or isinstance(row["wall_s"], bool):
-        return None, "'wall_s' is not a number"
     try:
-        rid = run_id(row["overrides"])
-    except (TypeError, ValueError):
-        return None, "its overrides do not serialise"
-    if rid != row["run_id"]:
-        return None, "its run_id does not match its overrides"
-    return row, ""
+        return RunRecord.from_json(row), ""
+    except ValueError as exc:
+        return None, str(exc)
 
 
-def read_rows(path: Path) -> tuple[dict[str, dict], list[tuple[int, str]]]:
+def read_rows(path: Path) -> tuple[dict[str, RunRecord], list[tuple[int, str]]]:
     """The journal's rows by run id (the last row of a run is the one that counts), and the lines
     that are not a run's row as ``(line number, why)``; none when there is no journal yet."""
-    out: dict[str, dict] = {}
+    out: dict[str, RunRecord] = {}
     skipped: list[tuple[int, str]] = []
     try:
         raw = read_regular(path, RUNS_LOG_LIMIT)
@@ -99,7 +81,7 @@ def read_rows(path: Path) -> tuple[dict[str, dict], list[tuple[int, str]]]:
         if row is None:
             skipped.append((n, why))
         else:
-            out[row["run_id"]] = row
+            out[row.run_id] = row
     return out, skipped
 
 
@@ -125,7 +107,7 @@ def repair(path: Path) -> None:
         pass
 
 
-def append(log, row: dict, default=None) -> None:
-    """One row onto the open journal, flushed: a sweep killed after this keeps it."""
-    log.write(json.dumps(row, default=default) + "\n")
+def append(log, row: RunRecord, default=None) -> None:
+    """One record onto the open journal, flushed: a sweep killed after this keeps it."""
+    log.write(json.dumps(row.to_json(), default=default) + "\n")
     log.flush()

@@ -1,5 +1,6 @@
 """A sweep's results: one table a run (``results.parquet``, ``results.csv`` on request, written
-atomically with the versions in the schema) and the summary printed at the end."""
+atomically with the versions in the schema) and the summary printed at the end, both from the
+runs' records (:class:`hylos_sim.campaign.RunRecord`; a row read as JSON is taken too)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..campaign.record import RunRecord
 from ..files import atomic_path
 
 INT64 = (-(2**63), 2**63 - 1)
@@ -22,7 +24,12 @@ def _jsonable(v):
     return str(v)
 
 
-def results_table(rows: list[dict]):
+def records(rows: list) -> list[RunRecord]:
+    """The rows as records: a dict (a runs.jsonl row) read with :meth:`RunRecord.from_json`."""
+    return [r if isinstance(r, RunRecord) else RunRecord.from_json(r) for r in rows]
+
+
+def results_table(rows: list[RunRecord]):
     """One row per run: its overrides (a column per key), every metric, pass, failures, error.
 
     The columns are Python lists of JSON scalars. PyArrow's conversion of Python objects
@@ -35,19 +42,20 @@ def results_table(rows: list[dict]):
     """
     import pyarrow as pa
 
-    keys = sorted({k for r in rows for k in r["overrides"]})
-    metrics = sorted({k for r in rows for k in r["metrics"]})
-    cols: dict[str, list] = {"run_id": [r["run_id"] for r in rows]}
+    rows = records(rows)
+    keys = sorted({k for r in rows for k in r.overrides})
+    metrics = sorted({k for r in rows for k in r.metrics})
+    cols: dict[str, list] = {"run_id": [r.run_id for r in rows]}
     for k in keys:
-        vals = [r["overrides"].get(k) for r in rows]
+        vals = [r.overrides.get(k) for r in rows]
         cols[k] = [json.dumps(v) if isinstance(v, (list, dict)) else v for v in vals]
     for k in metrics:
-        cols[k] = [r["metrics"].get(k) for r in rows]
-    cols["passed"] = [bool(r["passed"]) for r in rows]
-    cols["failures"] = ["; ".join(r["failures"]) for r in rows]
-    cols["error"] = [r["error"] or "" for r in rows]
-    cols["wall_s"] = [float(r["wall_s"]) for r in rows]
-    cols["overrides"] = [json.dumps(r["overrides"], sort_keys=True, default=_jsonable) for r in rows]
+        cols[k] = [r.metrics.get(k) for r in rows]
+    cols["passed"] = [bool(r.passed) for r in rows]
+    cols["failures"] = ["; ".join(r.failures) for r in rows]
+    cols["error"] = [r.error or "" for r in rows]
+    cols["wall_s"] = [float(r.wall_s) for r in rows]
+    cols["overrides"] = [json.dumps(r.overrides, sort_keys=True, default=_jsonable) for r in rows]
     types = [_arrow_type(pa, v) for v in cols.values()]
     if not rows or any(t is None for t in types):
         return pa.table(cols)
@@ -106,7 +114,7 @@ def preload_writer() -> "threading.Thread":  # noqa: F821
     return t
 
 
-def write_results(rows: list[dict], out_dir: Path, csv: bool = False) -> list[Path]:
+def write_results(rows: list[RunRecord], out_dir: Path, csv: bool = False) -> list[Path]:
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
@@ -126,25 +134,26 @@ def write_results(rows: list[dict], out_dir: Path, csv: bool = False) -> list[Pa
     return written
 
 
-def summarise(rows: list[dict], worst: int = 5) -> str:
+def summarise(rows: list[RunRecord], worst: int = 5) -> str:
+    rows = records(rows)
     n = len(rows)
-    passed = sum(r["passed"] for r in rows)
-    errors = [r for r in rows if r["error"]]
+    passed = sum(r.passed for r in rows)
+    errors = [r for r in rows if r.error]
     lines = [f"{passed} of {n} runs kept their bounds ({100 * passed / max(n, 1):.0f} %); {len(errors)} stopped with an error"]
     for name in ("pitch_error_max_deg", "roll_error_max_deg"):
-        v = np.array([r["metrics"].get(name) for r in rows if r["metrics"].get(name) is not None], dtype=float)
+        v = np.array([r.metrics.get(name) for r in rows if r.metrics.get(name) is not None], dtype=float)
         if v.size:
             q = np.percentile(v, [0, 50, 90, 100])
             lines.append(f"  {name}: min {q[0]:.2f}, median {q[1]:.2f}, p90 {q[2]:.2f}, max {q[3]:.2f}")
 
     def badness(r):
-        m = r["metrics"]
-        return (r["error"] is not None, max(m.get("pitch_error_max_deg") or 0.0, m.get("roll_error_max_deg") or 0.0))
+        m = r.metrics
+        return (r.error is not None, max(m.get("pitch_error_max_deg") or 0.0, m.get("roll_error_max_deg") or 0.0))
 
     lines.append(f"  worst {min(worst, n)}:")
     for r in sorted(rows, key=badness, reverse=True)[:worst]:
-        m = r["metrics"]
-        what = r["error"] or (f"pitch {m.get('pitch_error_max_deg') or float('nan'):.2f}, roll {m.get('roll_error_max_deg') or float('nan'):.2f} deg"
-                              + (f"; {r['failures'][0]}" if r["failures"] else ""))
-        lines.append(f"    {r['run_id']} {json.dumps(r['overrides'], sort_keys=True)}: {what}")
+        m = r.metrics
+        what = r.error or (f"pitch {m.get('pitch_error_max_deg') or float('nan'):.2f}, roll {m.get('roll_error_max_deg') or float('nan'):.2f} deg"
+                           + (f"; {r.failures[0]}" if r.failures else ""))
+        lines.append(f"    {r.run_id} {json.dumps(r.overrides, sort_keys=True)}: {what}")
     return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""Where a sweep's batches run: worker processes forked from this one (:func:`local_pool`), or a
+"""Where a campaign's batches run: worker processes forked from this one (:func:`local_pool`), or a
 Dask scheduler (:func:`remote_executor`). Each gives a ``concurrent.futures`` executor and its
 close function (``close(abort=True)`` on Ctrl-C: the running batches are stopped, not waited for).
 """
@@ -40,6 +40,10 @@ class RemoteExecutor(cf.Executor):
         self.inner = client.get_executor(pure=False)
         self._levels = _quiet(QUIET_LOGGERS)
         self.gone = False
+        try:  # the batches the cluster runs at once (the campaign's tail is split for them)
+            self.workers = max(1, sum(client.nthreads().values()))
+        except Exception:  # a scheduler that will not say: the plan's default
+            self.workers = None
 
     def submit(self, fn, /, *args, **kwargs):
         return self.inner.submit(fn, *args, **kwargs)
@@ -153,6 +157,7 @@ def local_pool(workers: int):
     import os
 
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_quiet_worker, initargs=(os.getpid(),))
+    ex.workers = workers  # the batches it runs at once (the campaign's tail is split for them)
 
     def close(abort: bool = False) -> None:
         """Wait for the workers; ``abort`` (Ctrl-C): drop the batches not started and stop the
