@@ -323,3 +323,19 @@ def test_sweep_plot_without_matplotlib_is_refused_before_any_run(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "needs matplotlib" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out" / "runs.jsonl").exists()  # no run was made
+
+
+def test_the_python_example_of_docs_extending_runs_as_written(tmp_path, monkeypatch, capsys):
+    import re
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "extending.md").read_text()
+    section = doc.split("\n## A sweep and a check from Python")[1]
+    (block,) = re.findall(r"```python\n(.*?)```", section.split("\n## ")[0], re.S)
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {"__name__": "extending_api_example"}
+    exec(compile(block, "docs/extending.md:api", "exec"), ns)
+    assert [r.overrides["run.seed"] for r in ns["sweep"].rows] == [1, 2]
+    assert (tmp_path / "results" / "seeds" / "results.parquet").is_file()
+    assert ns["check"].status in ("passed", "failed") and len(ns["check"].checks[0].seeds) == 2
+    out = capsys.readouterr().out
+    assert "2 runs of flat_line" in out and ns["check"].status in out

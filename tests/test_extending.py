@@ -14,11 +14,12 @@ from hylos_sim.scenario import SCENARIO_DIR
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "extending.md"
 FLAT = SCENARIO_DIR / "flat_line.toml"
+API_SECTION = "\n## A sweep and a check from Python"  # its example is tests/test_campaign.py's
 
 
 def example(n: int) -> dict:
     """Run the n-th ``python`` block of docs/extending.md; its names."""
-    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)
+    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text().split(API_SECTION)[0], re.S)
     assert len(blocks) == 3
     ns: dict = {"__name__": f"extending_example_{n}"}
     exec(compile(blocks[n], f"{DOC}:block{n}", "exec"), ns)
