@@ -339,3 +339,33 @@ def test_the_python_example_of_docs_extending_runs_as_written(tmp_path, monkeypa
     assert ns["check"].status in ("passed", "failed") and len(ns["check"].checks[0].seeds) == 2
     out = capsys.readouterr().out
     assert "2 runs of flat_line" in out and ns["check"].status in out
+
+
+def test_ctrl_c_stops_a_check_with_a_run_in_flight(tmp_path):
+    """SIGINT (as a terminal's Ctrl-C: to the whole group) while a run blocks in its worker: the
+    check stops its workers and exits 130 with no traceback, rather than waiting for the run."""
+    import signal
+
+    from conftest import ctrl_c_works
+
+    killer = Killer(tmp_path)
+    sets = [a for s in killer.sets() + [f"{k}={v}" for k, v in SHORT.items()] for a in ("--set", s)]
+    proc = subprocess.Popen([sys.executable, "-m", "hylos_sim", "check", str(FLAT), "--seeds", "2", *sets, "--no-rrd",
+                             "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=ctrl_c_works, start_new_session=True)
+    try:
+        data = b""
+        while not data.endswith(b"\n"):
+            ready, _, _ = select.select([killer.fd], [], [], 300)
+            assert ready, "no run reached its second tick"
+            data += os.read(killer.fd, 64)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)  # a guard only: a check that waited for the run would never end
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        killer.close()
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(data), 0)  # the blocked run's worker is gone with it

@@ -91,10 +91,11 @@ class RunRecord:
         return {**self.extra, **out}
 
     @classmethod
-    def from_json(cls, row: Any) -> "RunRecord":
+    def from_json(cls, row: Any, check_id: bool = True) -> "RunRecord":
         """A row read back (any row written since the sweeps began); ValueError saying why it is
         not a run's: not an object, a key missing or of the wrong type, a run id that does not
-        match its overrides."""
+        match its overrides (``check_id``: a row of the journal; a row made by hand for a table
+        need not be one)."""
         if not isinstance(row, dict):
             raise ValueError("not a JSON object")
         for key, tp in REQUIRED.items():
@@ -105,12 +106,13 @@ class RunRecord:
         wall = row.get("wall_s", 0.0)
         if not isinstance(wall, (int, float)) or isinstance(wall, bool):
             raise ValueError("'wall_s' is not a number")
-        try:
-            rid = run_id(row["overrides"])
-        except (TypeError, ValueError):
-            raise ValueError("its overrides do not serialise") from None
-        if rid != row["run_id"]:
-            raise ValueError("its run_id does not match its overrides")
+        if check_id:
+            try:
+                rid = run_id(row["overrides"])
+            except (TypeError, ValueError):
+                raise ValueError("its overrides do not serialise") from None
+            if rid != row["run_id"]:
+                raise ValueError("its run_id does not match its overrides")
         known = {f.name for f in dataclasses.fields(cls)} - {"extra"}
         kw = {k: row[k] for k in known if k in row}
         kw["lost"] = bool(kw.get("lost", False))

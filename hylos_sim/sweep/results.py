@@ -25,8 +25,8 @@ def _jsonable(v):
 
 
 def records(rows: list) -> list[RunRecord]:
-    """The rows as records: a dict (a runs.jsonl row) read with :meth:`RunRecord.from_json`."""
-    return [r if isinstance(r, RunRecord) else RunRecord.from_json(r) for r in rows]
+    """The rows as records: a dict (a row as runs.jsonl holds it) read with :meth:`RunRecord.from_json`."""
+    return [r if isinstance(r, RunRecord) else RunRecord.from_json(r, check_id=False) for r in rows]
 
 
 def results_table(rows: list[RunRecord]):
