@@ -130,6 +130,37 @@ def test_a_lost_record_round_trips_and_reads_as_lost():
     assert RunRecord.from_json(old).is_lost()
 
 
+# --- the engine on a runner without physics --------------------------------------------------------
+
+def fake_runner(scenario: str, points: list[dict], rrd_dir, nthread: int) -> list[RunRecord]:
+    """A runner without physics (module-level: the pool pickles it by name): each attempt leaves
+    a file in the folder ``scenario`` names; a point with ``die`` kills its worker process."""
+    out = []
+    for p in points:
+        (Path(scenario) / f"attempt-{p['k']}-{os.getpid()}").touch()
+        if p.get("die"):
+            os._exit(1)
+        rec = RunRecord.new(p)
+        rec.passed, rec.metrics = True, {"k": p["k"]}
+        out.append(rec)
+    return out
+
+
+def test_a_point_that_kills_its_worker_is_run_again_alone_once_then_lost_and_takes_none_with_it(tmp_path):
+    from hylos_sim.campaign import execute
+    from hylos_sim.campaign.engine import KILLED_AGAIN
+
+    runs = [Run(str(tmp_path), {"k": k, "die": k == 3}, 1.0) for k in range(8)]
+    seen = []
+    records = execute(runs, fake_runner, workers=2, batch=4, on_record=lambda i, r: seen.append(i))
+    assert sorted(seen) == list(range(8))  # each record given once, as it came back
+    assert records[3].lost and records[3].error == KILLED_AGAIN and not records[3].passed
+    assert all(r.passed and not r.lost and r.metrics == {"k": k} for k, r in enumerate(records) if k != 3)
+    attempts = {k: len(list(tmp_path.glob(f"attempt-{k}-*"))) for k in range(8)}
+    assert attempts[3] == 2  # in its batch, then alone: once
+    assert all(1 <= n <= 2 for n in attempts.values())
+
+
 # --- a worker killed mid-campaign: no seed lost ------------------------------------------------------
 
 BLOCKER = '''

@@ -128,8 +128,8 @@ def run_check(options: CheckOptions, runner: Runner, notify: Callable[[str], Non
         cmp = compare([summary(c) for c in checks], base)
         for c in checks:
             c.baseline = cmp.get(c.name)
-    if options.record:
-        record_again(to_record(checks), Path(options.out), runner, options.workers, options.address)
+    if options.record:  # on this machine, with --address too: the recordings are to land here
+        record_again(to_record(checks), Path(options.out), runner, options.workers)
     stopped = any(c.stopped() for c in checks)
     broken = any(not g.passed for c in checks for g in c.gates) or any(regressions(c) for c in checks)
     result = CheckResult(checks, EXIT_STOPPED if stopped else EXIT_BOUNDS if broken else EXIT_OK,

@@ -132,7 +132,7 @@ def _run(options: SweepOptions, spec: Sweep, out: Path, runner: Runner, say) -> 
     ticker = Ticker(sweep.runs([p for p, rid in zip(points, ids) if rid not in finished]), already, options.progress)
     interrupted = False
     try:
-        rows = sweep.execute(executor, runner, lambda done, n, row: ticker.tick(sweep.runs([row.overrides])[0].duration, row),
+        rows = sweep.execute(executor, runner, lambda done, n, row: ticker.tick(sweep.seconds(row.overrides), row),
                              batch=how.batch, nthread=how.nthread)
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the finished runs are in runs.jsonl already
         interrupted = True

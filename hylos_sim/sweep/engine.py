@@ -75,7 +75,12 @@ class SweepRun:
         rrd_dir = str(self.out_dir / "rrd") if self.rrd else None
         # only the durations' ratios matter (the batches' order, the ETA): a sweep that does not vary
         # run.duration runs every point for as long, whatever the scenario says
-        return [Run(str(self.sweep.scenario), p, _seconds(p.get("run.duration", 1.0)), rrd_dir) for p in points]
+        return [Run(str(self.sweep.scenario), p, self.seconds(p), rrd_dir) for p in points]
+
+    @staticmethod
+    def seconds(point: dict) -> float:
+        """A point's simulated duration, as far as the plan and the ETA need it (its ratio to the others')."""
+        return _seconds(point.get("run.duration", 1.0))
 
     def execute(self, executor: Executor | None, run_batch: Callable[[str, list[dict], str | None, int], list[RunRecord]],
                 progress: Callable[[int, int, RunRecord], None] | None = None,
