@@ -44,11 +44,17 @@ def timed(cmd: list[str]) -> float:
 
 
 class Ceiling:
-    """Bare mj_step on every core through the runs recorded last (:func:`bench_sweep.record`)."""
+    """Bare mj_step on every core through the runs recorded last (:func:`bench_sweep.record`), on
+    processes forked after the recording (they inherit it)."""
 
-    def __init__(self, pool, n_cores: int, sim_seconds: float):
-        self.pool, self.n_cores, self.sim_seconds = pool, n_cores, sim_seconds
-        self.last = bs.ceiling(pool, n_cores, True, sim_seconds)
+    def __init__(self, n_cores: int, sim_seconds: float):
+        self.pool = mp.get_context("fork").Pool(n_cores)
+        self.pool.map(abs, range(n_cores))
+        self.n_cores, self.sim_seconds = n_cores, sim_seconds
+        self.last = bs.ceiling(self.pool, n_cores, True, sim_seconds)
+
+    def close(self) -> None:
+        self.pool.close()
 
     def around(self, cmd: list[str]) -> tuple[float, float]:
         """(simulated s per wall s of ``cmd``, the ceiling on either side of it)."""
@@ -58,7 +64,7 @@ class Ceiling:
         return self.sim_seconds / wall, ceil
 
 
-def measure_checks(args, n_cores: int, pool, address: str) -> tuple[list, list]:
+def measure_checks(args, n_cores: int, address: str) -> tuple[list, list]:
     checks = prepare([], args.seeds, {})
     points = [(c.path, c.point(k)) for c in checks for k in c.seeds]
     sim_seconds = sum(c.scenario.run.duration * len(c.seeds) for c in checks)
@@ -66,7 +72,7 @@ def measure_checks(args, n_cores: int, pool, address: str) -> tuple[list, list]:
           "recording the targets for the ceiling ...", flush=True)
     bs._RUNS.clear()
     bs.record(points)
-    ceiling = Ceiling(pool, n_cores, sim_seconds)
+    ceiling = Ceiling(n_cores, sim_seconds)
     cmd = [sys.executable, "-m", "hylos_sim", "check", "--seeds", str(args.seeds), "--no-rrd", "--quiet"]
     local, dask = [], []
     for k in range(args.repeats):
@@ -76,16 +82,17 @@ def measure_checks(args, n_cores: int, pool, address: str) -> tuple[list, list]:
         rate, ceil = ceiling.around(cmd + ["--address", address])
         dask.append(rate / ceil)
         print(f"  repeat {k}: check --address (Dask) {rate:5.1f} sim-s/s, ceiling {ceil:5.1f}: {rate / ceil:.3f}", flush=True)
+    ceiling.close()
     return local, dask
 
 
-def measure_sweep(args, n_cores: int, pool, tmp: Path) -> list:
+def measure_sweep(args, n_cores: int, tmp: Path) -> list:
     points = [{"run.duration": args.seconds, "terrain.seed": k} for k in range(args.runs)]
     sim_seconds = args.runs * args.seconds
     print(f"sweep: {args.runs} runs of paper_irregular, {args.seconds:g} s each; recording the targets ...", flush=True)
     bs._RUNS.clear()
     bs.record(points)
-    ceiling = Ceiling(pool, n_cores, sim_seconds)
+    ceiling = Ceiling(n_cores, sim_seconds)
     f = tmp / "s.toml"
     f.write_text(f'[sweep]\nscenario = "{bs.SCENARIO}"\n[fixed]\n"run.duration" = {args.seconds}\n'
                  f'[vary]\n"terrain.seed" = {{ range = [0, {args.runs}] }}\n')
@@ -94,6 +101,7 @@ def measure_sweep(args, n_cores: int, pool, tmp: Path) -> list:
         rate, ceil = ceiling.around([sys.executable, "-m", "hylos_sim", "sweep", str(f), "--out", str(tmp / f"o{k}"), "--quiet"])
         out.append(rate / ceil)
         print(f"  repeat {k}: sweep {rate:5.1f} sim-s/s, ceiling {ceil:5.1f}: {rate / ceil:.3f}", flush=True)
+    ceiling.close()
     return out
 
 
@@ -111,12 +119,9 @@ def main() -> None:
     print(f"mujoco {mujoco.__version__}, Python {sys.version.split()[0]}, {n_cores} cores", flush=True)
     with LocalCluster(n_workers=n_cores, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0", silence_logs=40) as cluster:
-        pool = mp.get_context("fork").Pool(n_cores)
-        pool.map(abs, range(n_cores))
-        local, dask = measure_checks(args, n_cores, pool, cluster.scheduler_address)
+        local, dask = measure_checks(args, n_cores, cluster.scheduler_address)
         with tempfile.TemporaryDirectory() as tmp:
-            sweep = measure_sweep(args, n_cores, pool, Path(tmp))
-        pool.close()
+            sweep = measure_sweep(args, n_cores, Path(tmp))
     a, b, s = float(np.median(local)), float(np.median(dask)), float(np.median(sweep))
     print(f"medians over {args.repeats} repeat(s), against {n_cores} cores x bare mj_step (the robot's physics alone):")
     print(f"  check over every shipped scenario / ceiling: {a:.3f}  (target >= 0.85)")
