@@ -136,13 +136,36 @@ def run_all(checks: list[ScenarioCheck], runner: Runner, workers: int | None = N
     from ..campaign import execute
 
     todo = runs_of(checks)
-    records = execute([r for _, _, r in todo], runner, address=address, workers=workers, batch=batch, show=progress)
+    records = execute([r for _, _, r in todo], runner, address=address, workers=workers, batch=batch, show=progress,
+                      preload=preload_judgement)
     rows: dict[int, dict[int, RunRecord]] = {id(c): {} for c in checks}
     for (c, k, _), record in zip(todo, records):
         rows[id(c)][k] = record
     for c in checks:
         c.rows = [rows[id(c)][k] for k in c.seeds]
         c.gates = judge(c.scenario, c.seeds, c.metrics)
+
+
+def preload_judgement() -> "threading.Thread":  # noqa: F821
+    """Import what the judgement and the reports need once the runs are done (scipy.stats for the
+    exceed gates' binomial test: 1.8 s of a check's serial tail on a 2-core machine, the package
+    versions) on a background thread while the runs go on; the engine starts it once its workers
+    are forked and joins it before it forks any other. A daemon: a check that stops early does
+    not wait for it."""
+    import threading
+
+    def load() -> None:
+        try:
+            from ..version import versions
+
+            versions()
+            import scipy.stats  # noqa: F401
+        except Exception:  # the judgement will say what is missing
+            pass
+
+    t = threading.Thread(target=load, name="hylos-sim judgement", daemon=True)
+    t.start()
+    return t
 
 
 def to_record(checks: list[ScenarioCheck]) -> list[tuple[ScenarioCheck, int]]:
