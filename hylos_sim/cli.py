@@ -100,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(module="sweep")
     ck = sub.add_parser("check", help="scenarios over seeds against their gates, for CI: a table, JUnit XML, a baseline (docs/gates.md)")
     ck.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario files, shipped names or folders (default: every shipped scenario)")
+    ck.add_argument("--tag", action="append", metavar="NAME", help="only the scenarios tagged NAME (their `tags`); repeatable: any of them")
     ck.add_argument("--seeds", type=int, metavar="N", help="seeds per scenario (default: its bounds.seeds.count, or 1)")
     ck.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key in every scenario (TOML value syntax); repeatable")
     base = ck.add_mutually_exclusive_group()

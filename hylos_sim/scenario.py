@@ -10,6 +10,7 @@ with its subsystem (``sim.config``, ``world``, ``control.loading`` and ``control
 from __future__ import annotations
 
 import dataclasses
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,7 @@ from .world.paths import StartConfig
 class Scenario:
     name: str = field("", doc="default: the file's stem")
     description: str = field("")
+    tags: list[str] = field([], doc="short names that select the scenario (`hylos-sim check --tag NAME`); each file's own, not its base's")
     run: RunConfig = field(None)
     terrain: Any = field(None)
     start: StartConfig = field(None)
@@ -53,6 +55,7 @@ class Scenario:
         for key in ("name", "description", "source"):
             if not isinstance(getattr(self, key), str):
                 raise ConfigError(source, key, f"must be a string (got {getattr(self, key)!r})")
+        check_tags(self.tags, source)
         for key, cls in (*SECTIONS.items(), ("terrain", tk.TerrainBase), ("path", paths_mod.PathBase)):
             value = getattr(self, key)
             if not isinstance(value, cls):
@@ -80,6 +83,7 @@ class Scenario:
         """The scenario as run, self-contained: the named terrain inlined (its name kept as
         ``terrain.inlined_from``), files as absolute paths."""
         d = self.to_dict()
+        d.pop("tags", None)  # what selects the run, not what it is: a baseline or a replay does not differ by it
         named = d["terrain"].pop("name", "")
         if named:  # inlined above; keep the definition's name for the banner and `inspect`
             d["terrain"]["inlined_from"] = named
@@ -114,6 +118,34 @@ def _module_root(cls_name: str) -> Path | None:
     for _ in range(module.count(".") + (Path(file).name == "__init__.py")):
         root = root.parent
     return root
+
+
+TAG_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]{0,31}")  # a tag: a short word for the command line
+
+
+def check_tags(value: Any, source: str, key: str = "tags") -> list[str]:
+    """``tags``: a list of distinct short names (lower-case letters, digits, ``_`` and ``-``, at most
+    32 characters, starting with a letter or a digit); ConfigError naming ``source`` and ``key``."""
+    if not isinstance(value, list):
+        raise ConfigError(source, key, f"must be an array of short names, e.g. [\"ci\", \"paper\"] (got {value!r})")
+    for tag in value:
+        if not isinstance(tag, str) or not TAG_PATTERN.fullmatch(tag):
+            raise ConfigError(source, key, f"{tag!r} is not a tag: lower-case letters, digits, _ and -, "
+                              "at most 32 characters, starting with a letter or a digit")
+    twice = sorted({t for t in value if value.count(t) > 1})
+    if twice:
+        raise ConfigError(source, key, f"names {twice[0]!r} twice")
+    return list(value)
+
+
+def scenario_tags(path: str | Path) -> list[str]:
+    """The tags of a scenario file (its own ``tags``; a base's are not inherited), checked, without
+    loading the rest of the scenario."""
+    path = Path(path)
+    data = read_toml(path)
+    if not isinstance(data, dict):
+        raise ConfigError(str(path), "", "must be a TOML table")
+    return check_tags(data.get("tags", []), str(path))
 
 
 SECTIONS = {"run": RunConfig, "start": StartConfig, "controller": ControllerConfig,
@@ -165,6 +197,8 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
             if not isinstance(data[key], str):
                 raise ConfigError(source, key, f"must be a string (got {data[key]!r})")
             kwargs[key] = data[key]
+    if "tags" in data:
+        kwargs["tags"] = check_tags(data["tags"], source)
     ctl = data.get("controller", {})
     flat = {k for k in ctl if k in PAPER_KEYS} if isinstance(ctl, dict) else set()  # the short form, errors named so
     family = bool(flat) and isinstance(ctl, dict) and isinstance(ctl.get("class", PAPER_CLASS), str) and of_paper_family(
@@ -235,8 +269,8 @@ def _with_bases(data: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
     beside it) are made absolute against the base's folder; a base naming ``controller.class``
     without a ``search_path`` gets its own folder as one; ``controller.search_path`` is dropped
     where a file names another class without one. A ``[path]`` or ``[terrain]`` naming another
-    ``kind`` (or terrain ``name``) than the base's replaces the base's table. ``name`` is each
-    file's own (its stem by default).
+    ``kind`` (or terrain ``name``) than the base's replaces the base's table. ``name`` and ``tags`` are
+    each file's own (the name: its stem by default; the tags: none by default).
     """
     if not isinstance(data, dict) or "base" not in data:
         return data
@@ -259,6 +293,7 @@ def _with_bases(data: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
     if not isinstance(under, dict):
         raise ConfigError(str(base), "", "must be a TOML table")
     under.pop("name", None)
+    under.pop("tags", None)  # each file's own, as its name: a variant of a quick scenario need not be quick
     for table, key in (("terrain", "file"), ("controller", "search_path"), ("terrain", "name")):
         value = under.get(table, {}).get(key) if isinstance(under.get(table), dict) else None
         if isinstance(value, str) and value and not Path(value).is_absolute() and (key != "name" or (base.parent / value).is_file()):

@@ -5,7 +5,7 @@ A test module of your own::
     import pytest
     from hylos_sim import testing
 
-    @pytest.mark.parametrize("scenario", testing.scenarios())          # every shipped scenario
+    @pytest.mark.parametrize("scenario", testing.scenarios())          # every shipped scenario (tags=["ci"]: the quick ones)
     def test_gates(scenario):
         testing.assert_gates(scenario, overrides={"controller.class": "my_pkg.ctl:MyController"})
 
@@ -23,14 +23,15 @@ from typing import Any
 from .gating.check import ScenarioCheck, prepare, run_all
 
 
-def scenarios(items: list[str] | None = None) -> list:
+def scenarios(items: list[str] | None = None, tags: list[str] | None = None) -> list:
     """``pytest.param`` per scenario (names, files or folders; default: every shipped one), with the
-    scenario's name as the test id."""
+    scenario's name as the test id; ``tags``: only those carrying any of them (``tags=["ci"]``, as
+    ``hylos-sim check --tag ci``)."""
     import pytest
 
     from .gating.check import resolve
 
-    return [pytest.param(label, id=path.stem) for label, path in resolve(list(items or []))]
+    return [pytest.param(label, id=path.stem) for label, path in resolve(list(items or []), tags)]
 
 
 def run_gates(scenario: str | Path, seeds: int | None = None, overrides: dict[str, Any] | None = None,

@@ -34,7 +34,7 @@ def command(args) -> int:
     if [p for _, p in outputs].count("-") > 1:
         raise HylosError("only one of --junit, --markdown, --json, --save-baseline can be - (standard output)")
     base = read_baseline(Path(args.baseline)) if args.baseline else None
-    checks = prepare(args.scenarios, args.seeds, overrides, args.set or [])
+    checks = prepare(args.scenarios, args.seeds, overrides, args.set or [], tags=args.tag)
     out_dir = Path(args.out)
     if not args.no_rrd and out_dir.exists() and not out_dir.is_dir():
         raise HylosError(f"--out {out_dir}: is a file, not a folder for the recordings")

@@ -1,7 +1,7 @@
 """Deliberately broken controllers: a gate is proven by a broken implementation that fails it.
 
 Each is a controller of the port (:mod:`.ports`) that gets one part of the job wrong, so that a
-scenario's gates can be shown to fail it (``tests/test_gates.py`` runs all four on every shipped
+scenario's gates can be shown to fail it (``tests/test_broken_controllers.py`` runs all four on every shipped
 scenario, through ``run --check`` and through ``hylos-sim check``). Use them the same way for your
 own scenarios: a gate that one of these passes does not say that the robot did its job.
 
@@ -13,6 +13,15 @@ own scenarios: a gate that one of these passes does not say that the robot did i
 - :class:`RandomTargets`: seeded random joint speeds within the servos' limits (option ``seed``).
 
 Choose one with ``--set controller.class=hylos_sim.control.broken:Zeros``.
+
+And a controller only mildly worse than the paper's, which the gates over seeds (``hylos-sim
+check``) must tell from it although each of its runs may keep every per-run bound
+(``tests/test_gates_fail.py``):
+
+- :class:`NoisyTargets`: the paper's controller with seeded Gaussian noise of ``options.noise``
+  rad/s (default 0.03) on its hip, knee and steering speeds (``options.seed``). On flat_line's
+  first 6 s over run.seed 0-19 its max roll error is 0.34-0.42 deg, the paper's 0.05-0.19 (mujoco
+  4.1.0), both within flat_line's per-run bound of 1 deg.
 """
 
 from __future__ import annotations
@@ -81,5 +90,26 @@ class RandomTargets:
         return self.rng.uniform(-self.limit, self.limit)
 
 
+class NoisyTargets:
+    """The paper's controller (its default keys) with seeded Gaussian noise (``options.noise`` rad/s,
+    ``options.seed``) on the hip, knee and steering speeds, within the servos' limits."""
+
+    def __init__(self, context: ControllerContext):
+        self.inner = PaperController(ControllerContext(context.params, context.path, context.dt, {}))
+        self.noise = float(context.options.get("noise", 0.03))
+        if not 0.0 <= self.noise <= 1.0:
+            raise ValueError(f"NoisyTargets: options.noise must be between 0 and 1 rad/s (got {self.noise!r})")
+        self.limit = np.asarray(context.params.speed_limit, float)
+        self.rng = np.random.default_rng(int(context.options.get("seed", 0)))
+
+    def step(self, m: Measurement) -> np.ndarray:
+        targets = np.array(self.inner.step(m).targets, float)
+        targets[:, :3] += self.rng.normal(0.0, self.noise, (4, 3))
+        return np.clip(targets, -self.limit, self.limit)
+
+
 BROKEN = {"zeros": Zeros, "no_drive": NoDrive, "legs_still": LegsStill, "random": RandomTargets}
 """The broken controllers by short name (the gates' tests and ``hylos-sim check --help`` list them)."""
+
+WORSE = {"noisy": NoisyTargets}
+"""The mildly worse controllers by short name: each run may keep its bounds; the gates over seeds must not."""

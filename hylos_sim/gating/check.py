@@ -73,12 +73,15 @@ def _toml(v: Any) -> str:
     return _toml_value(v)
 
 
-def resolve(items: list[str]) -> list[tuple[str, Path]]:
-    """Scenario files from names, files and folders (a folder: its ``*.toml``); none: every shipped one."""
+def resolve(items: list[str], tags: list[str] | None = None) -> list[tuple[str, Path]]:
+    """Scenario files from names, files and folders (a folder: its ``*.toml``); none: every shipped one.
+    ``tags``: only those carrying any of them (the scenario's ``tags``); a tag none of them carries
+    is an error (a misspelt tag would otherwise select nothing, or too little, and pass)."""
     from ..data import SCENARIO_DIR, scenario_path
 
     if not items:
-        return [(p.stem, p) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
+        out = [(p.stem, p) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
+        return select_tagged(out, tags, "shipped") if tags else out
     out: list[tuple[str, Path]] = []
     for item in items:
         p = Path(item)
@@ -95,16 +98,30 @@ def resolve(items: list[str]) -> list[tuple[str, Path]]:
         if key in seen:
             raise HylosError(f"{label}: named twice (also as {seen[key]})")
         seen[key] = label
-    return out
+    return select_tagged(out, tags, "named") if tags else out
 
 
-def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str] | None = None) -> list[ScenarioCheck]:
+def select_tagged(found: list[tuple[str, Path]], tags: list[str], which: str = "named") -> list[tuple[str, Path]]:
+    """The scenarios of ``found`` that carry any of ``tags``; HylosError naming a tag none carries."""
+    from ..scenario import scenario_tags
+
+    carried = {label: set(scenario_tags(path)) for label, path in found}
+    have = set().union(*carried.values())
+    for tag in tags:
+        if tag not in have:
+            raise HylosError(f"--tag {tag}: no {which} scenario carries it (their tags: {', '.join(sorted(have)) or 'none'})")
+    return [(label, path) for label, path in found if carried[label] & set(tags)]
+
+
+def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str] | None = None,
+            tags: list[str] | None = None) -> list[ScenarioCheck]:
     """Load every scenario with the overrides (bad input: one ConfigError line, before anything runs);
-    ``sets``: the overrides as the user typed them, for the reproduce commands."""
+    ``sets``: the overrides as the user typed them, for the reproduce commands; ``tags``: only the
+    scenarios carrying any of them (:func:`resolve`)."""
     from ..scenario import load_scenario
 
     checks = []
-    for label, path in resolve(items):
+    for label, path in resolve(items, tags):
         sc = load_scenario(path, overrides)
         n = seeds if seeds is not None else (sc.bounds.seeds.count if sc.bounds.seeds is not None else 1)
         if not (sc.bounds.max or sc.bounds.min or sc.bounds.seeds):
