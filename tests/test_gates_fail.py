@@ -10,7 +10,7 @@ completed run, by name and metric, and a stopped run reported as stopped; and ``
 --compare`` of two different runs: the difference is other - this, metric by metric, against the
 two runs' own ``run --json``.
 
-The whole module takes about 40 s on two cores (three checks of 20 runs of 6 s, five short runs).
+The whole module: XX s on two cores (three checks of 20 runs of 6 s, one of 20 runs of 20 s, seven short runs).
 """
 
 import json
@@ -105,6 +105,21 @@ def test_each_gate_kind_fails_a_mildly_worse_controller_over_20_seeds(cli, tmp_p
         assert roll.max() <= 1.0 and np.median(roll) > 0.25 and np.sum(roll > 0.3) >= 9
     else:
         assert roll.max() < 0.25
+
+
+def test_flat_lines_shipped_gates_catch_it_where_every_run_keeps_its_bounds(cli, tmp_path):
+    # the scenario as shipped (20 s, its own bounds and gates): the per-run bounds cannot tell, the median can
+    code, out, err = cli("check", "flat_line", "--no-rrd", "--quiet", "--json", tmp_path / "c.json",
+                         "--set", f"controller.class={NOISY}")
+    data = json.loads((tmp_path / "c.json").read_text())["scenarios"]["flat_line"]
+    assert code == 1 and len(data["runs"]) == 20 and not any(r["error"] for r in data["runs"]), out + err
+    per_run = [g for g in data["gates"] if g["statistic"] == EVERY]
+    assert per_run and all(g["passed"] for g in per_run)
+    assert all(not r["failures"] for r in data["runs"])  # each seed alone passes `run --check`
+    (roll,) = [g for g in data["gates"] if (g["metric"], g["statistic"]) == ("roll_error_max_deg", "median")]
+    assert not roll["passed"] and roll["value"] > 2 * roll["limit"]
+    for g in data["gates"]:
+        _check_row(g, data["runs"])
 
 
 def test_assert_gates_raises_naming_each_broken_gate_and_its_reproduce_command(cli, tmp_path):
