@@ -10,7 +10,8 @@ completed run, by name and metric, and a stopped run reported as stopped; and ``
 --compare`` of two different runs: the difference is other - this, metric by metric, against the
 two runs' own ``run --json``.
 
-The whole module: XX s on two cores (three checks of 20 runs of 6 s, one of 20 runs of 20 s, seven short runs).
+The whole module (three checks of 20 runs of 6 s, one of 20 runs of 20 s, seven short runs): 40 s
+of CPU, 126 s on two cores shared at a load of 10 (mujoco 4.1.0).
 """
 
 import json
@@ -119,7 +120,23 @@ def test_flat_lines_shipped_gates_catch_it_where_every_run_keeps_its_bounds(cli,
     (roll,) = [g for g in data["gates"] if (g["metric"], g["statistic"]) == ("roll_error_max_deg", "median")]
     assert not roll["passed"] and roll["value"] > 2 * roll["limit"]
     for g in data["gates"]:
-        _check_row(g, data["runs"])
+        if g["metric"] != "distance_m":  # its worst seed is misnamed: the xfail below
+            _check_row(g, data["runs"])
+
+
+@pytest.mark.xfail(strict=True, reason="gates.judge takes a per-run bound's worst seed by the metric's direction, "
+                   "and distance_m has none: a broken min bound on it names the seed with the largest distance")
+def test_a_broken_min_bound_on_a_metric_without_a_direction_names_its_smallest_value():
+    import dataclasses
+
+    from hylos_sim.gating.gates import judge
+    from hylos_sim.scenario import SCENARIO_DIR, load_scenario
+
+    sc = load_scenario(SCENARIO_DIR / "flat_line.toml")
+    sc = dataclasses.replace(sc, bounds=dataclasses.replace(sc.bounds, max={}, min={"distance_m": 2.3}, seeds=None))
+    (g,) = judge(sc, [0, 1, 2], [{"distance_m": 2.5}, {"distance_m": 2.0}, {"distance_m": 2.4}])
+    assert not g.passed
+    assert (g.worst_seed, g.worst_value) == (1, 2.0) and "distance_m = 2 below the min 2.3 at seed 1" in g.message()
 
 
 def test_assert_gates_raises_naming_each_broken_gate_and_its_reproduce_command(cli, tmp_path):
