@@ -120,12 +120,9 @@ def test_flat_lines_shipped_gates_catch_it_where_every_run_keeps_its_bounds(cli,
     (roll,) = [g for g in data["gates"] if (g["metric"], g["statistic"]) == ("roll_error_max_deg", "median")]
     assert not roll["passed"] and roll["value"] > 2 * roll["limit"]
     for g in data["gates"]:
-        if g["metric"] != "distance_m":  # its worst seed is misnamed: the xfail below
-            _check_row(g, data["runs"])
+        _check_row(g, data["runs"])
 
 
-@pytest.mark.xfail(strict=True, reason="gates.judge takes a per-run bound's worst seed by the metric's direction, "
-                   "and distance_m has none: a broken min bound on it names the seed with the largest distance")
 def test_a_broken_min_bound_on_a_metric_without_a_direction_names_its_smallest_value():
     import dataclasses
 

@@ -135,7 +135,9 @@ def judge(scenario, seeds: list[int], metrics: list[dict]) -> list[GateResult]:
         for metric, limit in table.items():
             v = column(metric)
             ok = (v <= limit) if kind == "max" else (v >= limit)  # NaN compares False: broken
-            seed, value = worst(metric)
+            # the worst seed by the bound's own side (a metric with no better direction has one here too)
+            i = int(np.argmax(np.where(np.isnan(v), np.inf, v if kind == "max" else -v)))
+            seed, value = seeds[i], float(v[i])
             out.append(GateResult(name, metric, PER_RUN, kind, limit, value, bool(np.all(ok)), seed, value))
     if b.seeds is None:
         return out
