@@ -140,6 +140,7 @@ def check_output(target: str | Path, what: str = "output", *, create_parent: boo
         if not streams:
             raise OutputError(what, "-", "standard output ('-') takes only --json: give a file name")
         return raw
+    check_name_length(raw, what)  # first: a name too long makes pathlib's questions raise
     kind = special_kind(raw)
     if kind is not None:
         _check_special(raw, kind, what, streams, devices)
@@ -172,12 +173,61 @@ def check_output(target: str | Path, what: str = "output", *, create_parent: boo
     return path
 
 
+NAME_MAX = 255  # bytes in one file name, where the file system does not say (Linux, macOS, Windows alike)
+PID_DIGITS = 7  # the widest process id (Linux's pid_max is at most 2**22): temporary names are bounded for any
+RANDOM_CHARS = 8  # what tempfile.mkstemp adds
+LONG_SUFFIX = 32  # bytes: a suffix longer than this is not kept on a temporary name (a writer infers no format from it)
+
+
+def name_max(folder: str | Path) -> int:
+    """The longest file name, in bytes, the file system holding ``folder`` (or its nearest existing
+    parent) takes: ``pathconf``'s NAME_MAX, else :data:`NAME_MAX`."""
+    probe = Path(folder)
+    while not os.path.exists(probe) and probe != probe.parent:
+        probe = probe.parent
+    try:
+        return int(os.pathconf(probe, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return NAME_MAX
+
+
+def check_name_length(target: str | Path, what: str = "output") -> None:
+    """Refuse a path one of whose names is longer than its file system takes (a one-line
+    OutputError, before the run, rather than "File name too long" after it)."""
+    path = Path(os.path.abspath(target))
+    for part in (path, *path.parents):
+        if os.path.exists(part):  # the rest exists too: names the file system took
+            return
+        size = len(os.fsencode(part.name))
+        if size > name_max(part.parent):
+            raise OutputError(what, target, f"the name {_clip(part.name)} is {size} bytes, longer than the "
+                              f"{name_max(part.parent)} bytes a file name may have there")
+
+
+def _clip(name: str) -> str:
+    return repr(name if len(name) <= 24 else name[:12] + "..." + name[-8:])
+
+
+def temp_prefix(target: Path) -> str:
+    """``.<name>.`` of the temporary files of ``target``, the name cut short (in bytes) so that the
+    whole temporary name, pid, random part and suffix included, fits in the folder's NAME_MAX."""
+    suffix = _temp_suffix(target)
+    budget = name_max(target.parent) - (2 + PID_DIGITS + 1 + RANDOM_CHARS + len(os.fsencode(suffix)))
+    name = os.fsencode(target.name)
+    return f".{target.name if len(name) <= budget else os.fsdecode(name[:max(budget, 1)])}."
+
+
+def _temp_suffix(target: Path) -> str:
+    return f".tmp{target.suffix}" if len(os.fsencode(target.suffix)) <= LONG_SUFFIX else ".tmp"
+
+
 def unique_temp(target: Path) -> Path:
     """A new empty file beside ``target``, named ``.<name>.<pid>-<random>.tmp<suffix>`` (the suffix kept
-    for writers that infer the format from it). Those that a writer killed without a chance to
+    for writers that infer the format from it; a long name cut short so that the temporary one fits
+    the file system: :func:`temp_prefix`). Those that a writer killed without a chance to
     clean up left (``kill -9``, SIGQUIT, ``os._exit``) are removed first: :func:`remove_stale_temps`."""
     remove_stale_temps(target)
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}-", suffix=f".tmp{target.suffix}", dir=target.parent)
+    fd, name = tempfile.mkstemp(prefix=f"{temp_prefix(target)}{os.getpid()}-", suffix=_temp_suffix(target), dir=target.parent)
     os.close(fd)
     return Path(name)
 
@@ -185,7 +235,7 @@ def unique_temp(target: Path) -> Path:
 def remove_stale_temps(target: Path) -> list[Path]:
     """Remove the temporary files of ``target`` whose writer process is gone; returns them."""
     removed = []
-    prefix = f".{target.name}."
+    prefix = temp_prefix(target)
     try:
         names = [n for n in os.listdir(target.parent) if n.startswith(prefix) and ".tmp" in n]
     except OSError:

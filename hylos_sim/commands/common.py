@@ -70,20 +70,29 @@ def scenario_from_recording(path: Path, overrides: dict, trusted: bool = False):
 
 
 def video_options(args):
-    """The :class:`hylos_sim.run.VideoOptions` of ``--video-*``; bad values are one-line errors."""
+    """The :class:`hylos_sim.run.VideoOptions` of ``--video-*`` and ``--still``; a size that is not
+    WIDTHxHEIGHT is a one-line error (the ranges: :func:`check_video_options`)."""
     from ..run import VideoOptions
 
     try:
         width, height = (int(v) for v in args.video_size.lower().split("x"))
     except ValueError:
         raise ConfigError("hylos-sim", "--video-size", f"{args.video_size!r}: give WIDTHxHEIGHT, e.g. 640x480") from None
+    return VideoOptions(args.video_fps, args.video_speed, width, height, args.video_start, args.still, args.still_time)
+
+
+def check_video_options(options, video) -> None:
+    """Refuse :class:`hylos_sim.run.VideoOptions` out of range, and a still without the ``video`` it
+    is a state of (one-line errors naming the option); None (the defaults) passes."""
+    if options is None:
+        return
+    width, height = options.width, options.height
     if width <= 0 or height <= 0 or width % 2 or height % 2 or width > 8192 or height > 8192:
-        raise ConfigError("hylos-sim", "--video-size", f"{args.video_size!r}: both even, between 2 and 8192")
-    for key, v, ok in (("--video-fps", args.video_fps, 0 < args.video_fps <= 240),
-                       ("--video-speed", args.video_speed, 0 < args.video_speed <= 1000),
-                       ("--video-start", args.video_start, args.video_start >= 0)):
+        raise ConfigError("hylos-sim", "--video-size", f"'{width}x{height}': both even, between 2 and 8192")
+    for key, v, ok in (("--video-fps", options.fps, 0 < options.fps <= 240),
+                       ("--video-speed", options.speed, 0 < options.speed <= 1000),
+                       ("--video-start", options.start, options.start >= 0)):
         if not (ok and math.isfinite(v)):
             raise ConfigError("hylos-sim", key, f"{v:g} is out of range")
-    if args.still is not None and not args.video:
+    if options.still is not None and not video:
         raise ConfigError("hylos-sim", "--still", "films a state of the --video: give --video OUT.mp4 too")
-    return VideoOptions(args.video_fps, args.video_speed, width, height, args.video_start, args.still, args.still_time)

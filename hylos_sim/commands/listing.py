@@ -2,10 +2,24 @@
 
 from __future__ import annotations
 
+import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import read_toml
 from ..errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ListOptions:
+    """What ``hylos-sim list`` is asked to print; a Python caller builds one and calls :func:`listing`."""
+
+    metrics: bool = False  # the metrics (name, unit, better, of, what it is) instead of the shipped files
+
+
+def list_options(args: argparse.Namespace) -> ListOptions:
+    """The options of parsed ``hylos-sim list`` arguments."""
+    return ListOptions(metrics=args.metrics)
 
 
 def _describe(path: Path) -> str:
@@ -18,19 +32,25 @@ def _describe(path: Path) -> str:
     return data.get("description") or data.get("terrain", {}).get("description") or data.get("sweep", {}).get("description", "")
 
 
-def command(args) -> int:
+def listing(opts: ListOptions) -> str:
+    """The text ``hylos-sim list`` prints: the shipped scenarios, terrains and sweeps with their
+    descriptions, or the metrics table (styled where standard output is a terminal)."""
     from ..data import SCENARIO_DIR, SWEEP_DIR, TERRAIN_DIR
     from ..sim.metrics import METRICS
 
-    if args.metrics:
+    if opts.metrics:
         from ..term import table
 
         # of: a broken bound is located at a time (tick), or is a figure of the whole run (run)
-        print(table([("metric", "left"), ("unit", "left"), ("better", "left"), ("of", "left"), ("what it is", "left")],
-                    [(name, m.unit, m.better or "-", "tick" if m.per_tick else "run", m.doc) for name, m in METRICS.items()]))
-        return 0
+        return table([("metric", "left"), ("unit", "left"), ("better", "left"), ("of", "left"), ("what it is", "left")],
+                     [(name, m.unit, m.better or "-", "tick" if m.per_tick else "run", m.doc) for name, m in METRICS.items()])
+    lines = []
     for title, folder in (("scenarios", SCENARIO_DIR), ("terrains", TERRAIN_DIR), ("sweeps", SWEEP_DIR)):
-        print(f"{title} ({folder}):")
-        for p in sorted(folder.glob("*.toml")):
-            print(f"  {p.stem:<18} {_describe(p)}")
+        lines.append(f"{title} ({folder}):")
+        lines.extend(f"  {p.stem:<18} {_describe(p)}" for p in sorted(folder.glob("*.toml")))
+    return "\n".join(lines)
+
+
+def command(args: argparse.Namespace) -> int:
+    print(listing(list_options(args)))
     return 0

@@ -133,21 +133,25 @@ class WebViewer:
         self.proc.wait()
 
 
-def serve(args, command, recording_of=None) -> int:
-    """Run ``command(args)`` with the web viewer: before it, streaming the run into it (``run``), or
-    after it, serving the file ``recording_of(args)`` names (``inspect``); then serve until Ctrl-C."""
-    if getattr(args, "connect", None) or getattr(args, "spawn", False):
+def serve(options, command, recording_of=None) -> int:
+    """Run ``command(options)`` with the web viewer: before it, streaming the run into it (``run``), or
+    after it, serving the file ``recording_of(options)`` names (``inspect``); then serve until Ctrl-C.
+    ``options``: a dataclass with ``serve`` (and for ``run`` ``connect`` and ``spawn``), given to
+    ``command`` with ``serve`` off (and ``connect`` the viewer's address)."""
+    import dataclasses
+
+    if getattr(options, "connect", None) or getattr(options, "spawn", False):
         raise HylosError("--serve: the run streams to one viewer: give --serve, --spawn or --connect, not two")
-    args.serve = False
+    options = dataclasses.replace(options, serve=False)
     viewer = None
     try:
         if recording_of is None:
             viewer = WebViewer()
-            args.connect = viewer.grpc_url
+            options = dataclasses.replace(options, connect=viewer.grpc_url)
             print(f"hylos-sim: web viewer: {viewer.url}", file=sys.stderr, flush=True)
-        code = command(args)
+        code = command(options)
         if recording_of is not None:
-            viewer = WebViewer(Path(recording_of(args)))
+            viewer = WebViewer(Path(recording_of(options)))
         try:  # from the line that says "until Ctrl-C" on (a reader may act on it at once), Ctrl-C is the
             # way out, exiting as the command did
             print(f"hylos-sim: serving the web viewer at {viewer.url} until Ctrl-C", file=sys.stderr, flush=True)
