@@ -49,11 +49,22 @@ TRUST_HELP = ("--from-rrd / --video: build the recording's controller even if it
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .data import DOCS_DIR  # the docs: the checkout's docs/, or the copy a wheel ships
-
+    """The parser of every command, one function a command (each sets ``module``: commands/<module>.py)."""
     parser = _Parser(prog="hylos-sim", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=_version_line())
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _run_parser(sub)
+    _inspect_parser(sub)
+    _sweep_parser(sub)
+    _check_parser(sub)
+    _check_controller_parser(sub)
+    _list_parser(sub)
+    return parser
+
+
+def _run_parser(sub) -> None:
+    from .data import DOCS_DIR  # the docs: the checkout's docs/, or the copy a wheel ships
+
     run = sub.add_parser("run", help="run a scenario, print its metrics, write a recording")
     run.add_argument("scenario", nargs="?", help="scenario TOML file, or a shipped scenario's name (see `hylos-sim list`)")
     run.add_argument("--from-rrd", metavar="RUN.rrd", help="run again the scenario a recording carries (same metrics)")
@@ -73,6 +84,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     run.add_argument("--quiet", action="store_true", help="print one line: the status and the broken bounds (a stopped run: why, on stderr)")
     run.set_defaults(module="run")
+
+
+def _inspect_parser(sub) -> None:
+    from .data import DOCS_DIR  # the docs: the checkout's docs/, or the copy a wheel ships
+
     ins = sub.add_parser("inspect", help="read a recording back: scenario, versions, metrics from its traces")
     ins.add_argument("recording", help=".rrd file written by hylos-sim run")
     ins.add_argument("--compare", metavar="OTHER.rrd", help="put a second run beside it, with the differences")
@@ -83,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     _video_options(ins)
     ins.add_argument(TRUST, action="store_true", help=TRUST_HELP)
     ins.set_defaults(module="inspect")
+
+
+def _sweep_parser(sub) -> None:
     sw = sub.add_parser("sweep", help="run a parameter sweep in lock-step batches (local processes, or Dask with --address); one results table")
     sw.add_argument("sweep", help="sweep TOML file, or a shipped sweep's name (see `hylos-sim list`)")
     sw.add_argument("--out", metavar="DIR", help="output folder (default: results/<sweep name>)")
@@ -98,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--check", action="store_true", help="exit 1 unless every run kept its bounds")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(module="sweep")
+
+
+def _check_parser(sub) -> None:
     ck = sub.add_parser("check", help="scenarios over seeds against their gates, for CI: a table, JUnit XML, a baseline (docs/gates.md)")
     ck.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario files, shipped names or folders (default: every shipped scenario)")
     ck.add_argument("--seeds", type=int, metavar="N", help="seeds per scenario (default: its bounds.seeds.count, or 1)")
@@ -113,16 +135,21 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("--no-rrd", action="store_true", help="keep no recordings")
     ck.add_argument("--quiet", action="store_true", help="no banner and no progress line")
     ck.set_defaults(module="check")
+
+
+def _check_controller_parser(sub) -> None:
     cc = sub.add_parser("check-controller", help="check a controller against the port: output shape, finite, deterministic, "
                         "inputs untouched, step time (exit 0 all passed, 1 a check failed)")
     cc.add_argument("controller", metavar="module:Class", help="the controller class, found on the Python path, beside the scenario or in the working folder")
     cc.add_argument("--scenario", default="flat_line", help="the scenario whose context it is built with and whose run gives the recorded measurements (default: flat_line)")
     cc.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (TOML value syntax); repeatable")
     cc.set_defaults(module="check_controller")
+
+
+def _list_parser(sub) -> None:
     ls = sub.add_parser("list", help="list scenarios, terrains and sweeps")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(module="listing")
-    return parser
 
 
 SIMULATING = ("run", "inspect", "sweep", "check", "check-controller")  # the commands that load MuJoCo

@@ -372,17 +372,54 @@ def test_check_controller_fails_exactly_the_checks_a_broken_controller_breaks(br
         assert "median 200 ms, worst 200 ms (200 % of the 100 ms control period)" in text
 
 
-def test_check_controller_command_exit_codes(broken, tmp_path):
+class FakeClock:
+    """A clock that advances STEP s at each reading: every step time measured is STEP exactly, on
+    any machine, however loaded (the wall clock made these tests' "step time" a matter of luck)."""
+
+    STEP = 0.0005  # s
+
+    def __init__(self):
+        self.readings = 0
+
+    def __call__(self) -> float:
+        self.readings += 1
+        return self.readings * self.STEP
+
+
+STEP_LINE = "  PASS  step time: median 0.5 ms, worst 0.5 ms (0.5 % of the 100 ms control period)"
+
+
+def check_controller_cli(capsys, *argv) -> tuple[int, str]:
+    """``hylos-sim check-controller ARGV`` as the command line parses and prints it, in this process
+    and on a :class:`FakeClock`: (exit code, standard output)."""
+    from hylos_sim.cli import build_parser
+    from hylos_sim.commands.check_controller import command
+
+    clock = FakeClock()
+    code = command(build_parser().parse_args(["check-controller", *map(str, argv)]), clock=clock)
+    assert clock.readings > 0  # the clock given is the one read
+    return code, capsys.readouterr().out
+
+
+def test_check_controller_command_exit_codes(broken, tmp_path, capsys, monkeypatch):
     where, _, _ = broken
-    r = cli("check-controller", "level_hold:LevelHold", "--scenario", REPO / "examples" / "level_hold.toml", cwd=tmp_path)
-    assert r.returncode == 0, r.stdout + r.stderr
-    lines = r.stdout.splitlines()
+    monkeypatch.chdir(tmp_path)
+    code, out = check_controller_cli(capsys, "level_hold:LevelHold", "--scenario", REPO / "examples" / "level_hold.toml")
+    assert code == 0, out
+    lines = out.splitlines()
     assert lines[0].startswith("hylos-sim check-controller level_hold:LevelHold on level_hold (control period 100 ms; 40 synthetic and 30 recorded")
     assert [ln.split()[0] for ln in lines[1:-1]] == ["PASS"] * 7 and lines[-1] == "all 7 checks passed"
+    assert lines[-2] == STEP_LINE
     # the working folder is searched: a module beside the user, the default scenario (flat_line)
+    monkeypatch.chdir(where)
+    code, out = check_controller_cli(capsys, "onramp_broken:WrongShape")
+    assert code == 1 and "  FAIL  output: " in out and "shape (16,)" in out, out
+    assert out.splitlines()[-1] == "3 of 7 checks failed: output, finite, deterministic"
+    assert STEP_LINE in out.splitlines()
+    # the command line itself, in a process of its own: the working folder searched with -P (no
+    # sys.path entry for it); exit 1 whatever the wall clock says of the step time
     r = cli("check-controller", "onramp_broken:WrongShape", cwd=where, flags=("-P",))
     assert r.returncode == 1 and "  FAIL  output: " in r.stdout and "shape (16,)" in r.stdout, r.stdout + r.stderr
-    assert r.stdout.splitlines()[-1] == "3 of 7 checks failed: output, finite, deterministic"
     for args, words in ((["nope_no_module:X"], "cannot import module 'nope_no_module'"),
                         (["onramp_broken:Good", "--scenario", "no_such"], "no shipped scenario of that name"),
                         (["onramp_broken:Good", "--set", "run.duration=-1"], "run.duration: must be greater than 0"),
@@ -413,11 +450,12 @@ def readme_blocks(title: str = "## Bring your own controller") -> list[tuple[str
     return blocks
 
 
-def test_the_readme_controller_section_runs_as_printed(tmp_path):
+def test_the_readme_controller_section_runs_as_printed(tmp_path, capsys, monkeypatch):
     """Each python or TOML block names its file in its first line (``# my_controller.py``): the
-    test saves it there, as a user would, runs the bash block's commands in that folder (the
-    ``hylos-sim`` script: ``python -P``, no PYTHONPATH for the user's module), then the Python
-    script. Nothing is shortened from outside: the scenario's own ``run.duration`` (20 s) is the
+    test saves it there, as a user would, runs the bash block's commands in that folder
+    (``check-controller`` as the command line parses it, in this process on a fake clock, so that
+    its step time is exact; ``run`` as the ``hylos-sim`` script: ``python -P``, no PYTHONPATH for
+    the user's module), then the Python script. Nothing is shortened from outside: the scenario's own ``run.duration`` (20 s) is the
     run's."""
     blocks = readme_blocks()
     assert [lang for lang, _ in blocks] == ["python", "toml", "bash", "python"]
@@ -430,8 +468,12 @@ def test_the_readme_controller_section_runs_as_printed(tmp_path):
     assert sorted(files) == ["my_controller.py", "my_scenario.toml", "run_mine.py"]
     commands = [ln.split("#")[0].split() for ln in blocks[2][1].splitlines() if ln.strip()]
     assert [c[:2] for c in commands] == [["hylos-sim", "check-controller"], ["hylos-sim", "run"]]
-    check = cli(*commands[0][1:], cwd=tmp_path, flags=("-P",))
-    assert check.returncode == 0 and check.stdout.splitlines()[-1] == "all 7 checks passed", check.stdout + check.stderr
+    monkeypatch.chdir(tmp_path)  # the command as printed, in this process on a fake clock (the step time exact)
+    monkeypatch.delitem(sys.modules, "my_controller", raising=False)
+    code, out = check_controller_cli(capsys, *commands[0][2:])
+    sys.modules.pop("my_controller", None)  # the run below imports the user's module afresh, in its own process
+    assert code == 0 and out.splitlines()[-1] == "all 7 checks passed", out
+    assert out.splitlines()[-2] == STEP_LINE
     run = cli(*commands[1][1:], cwd=tmp_path, flags=("-P",))
     assert run.returncode == 0, run.stderr
     assert "controller my_controller:MyController" in run.stderr.splitlines()[0]

@@ -49,7 +49,8 @@ def check_controller_command(opts: CheckControllerOptions, *, clock: Callable[[]
     return ControllerReport(text, code, tuple(checks))
 
 
-def command(args: argparse.Namespace) -> int:
-    result = check_controller_command(check_controller_options(args))
+def command(args: argparse.Namespace, *, clock: Callable[[], float] = time.perf_counter) -> int:
+    """Print the report; the exit code. ``clock``: as :func:`check_controller_command` takes it."""
+    result = check_controller_command(check_controller_options(args), clock=clock)
     print(result.text)
     return result.exit_code
