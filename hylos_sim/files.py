@@ -320,20 +320,33 @@ def _umask() -> int:
 
 
 def write_text(target: str | Path, text: str, what: str = "output") -> None:
-    """Write ``text`` to ``target`` safely (:func:`atomic_path`); ``-`` is standard output."""
+    """Write ``text`` to ``target`` safely (:func:`write_bytes`); ``-`` is standard output."""
     import sys
 
-    if str(target) == STDOUT:
+    if str(target) == STDOUT:  # as text: a caller's sys.stdout may be a StringIO
         sys.stdout.write(text)
         sys.stdout.flush()
         return
+    write_bytes(target, text.encode(), what)
+
+
+def write_bytes(target: str | Path, data: bytes, what: str = "output") -> None:
+    """Write ``data`` to ``target`` safely (:func:`atomic_path`): ``-`` is standard output, a FIFO
+    is written into (its reader there: :func:`open_fifo`), a device into as it is."""
+    import sys
+
+    if str(target) == STDOUT:
+        sys.stdout.flush()  # the text before it first
+        sys.stdout.buffer.write(data)
+        sys.stdout.buffer.flush()
+        return
     if special_kind(target) == "FIFO":  # a reader is waited for by nobody: none, and it is an error
         with open_fifo(target, what) as fh:
-            fh.write(text.encode())
+            fh.write(data)
         return
     with atomic_path(target, what) as tmp:
-        with open(tmp, "w") as fh:
-            fh.write(text)
+        with open(tmp, "wb") as fh:
+            fh.write(data)
 
 
 PLOT_HINT = "pip install matplotlib"  # right for an editable install and a wheel's alike

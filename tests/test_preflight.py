@@ -134,6 +134,17 @@ def test_inspect_json_to_stdout_holds_the_json_alone(recording, capsys, monkeypa
     assert code == 0 and out.startswith("r.rrd: scenario flat_line") and err == ""
 
 
+def test_inspect_plot_to_stdout_is_a_png_alone(recording):
+    """--plot takes '-' too (a PNG written in one go); the summary then goes to stderr."""
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-m", "hylos_sim", "inspect", recording.name, "--plot", "-"], cwd=recording.parent,
+                       capture_output=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(b"\x89PNG\r\n\x1a\n") and r.stdout.endswith(b"IEND\xaeB`\x82")  # one whole PNG, nothing else
+    assert r.stderr.decode().startswith("r.rrd: scenario flat_line") and r.stderr.decode().splitlines()[-1] == "plot: -"
+
+
 def test_run_json_to_stdout_holds_the_json_alone(tmp_path, capsys, monkeypatch):
     code, out, err = run_main(capsys, monkeypatch, tmp_path, "run", FLAT, "--set", "run.duration=0.3", "--no-rrd", "--json", "-")
     assert code == 0, err

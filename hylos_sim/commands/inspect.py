@@ -23,7 +23,7 @@ class InspectOptions:
     recording: str | Path  # the .rrd file hylos-sim run wrote
     compare: str | Path | None = None  # a second recording, put beside it with the differences
     json: str | Path | None = None  # the summary as JSON (run --json's shape); "-": standard output (the text then on stderr)
-    plot: str | Path | None = None  # pitch and roll against the ground slope: .png, .pdf or .svg (needs matplotlib)
+    plot: str | Path | None = None  # pitch and roll against the ground slope: .png, .pdf or .svg, "-": a PNG on stdout (needs matplotlib)
     serve: bool = False  # show the recording in Rerun's web viewer served here (loopback), until Ctrl-C
     video: str | Path | None = None  # an .mp4 of the recorded run (its scenario run again, bit for bit)
     video_options: VideoOptions | None = None  # how the video films, its --still included; None: the defaults
@@ -72,7 +72,7 @@ def inspect_command(opts: InspectOptions) -> int:
         info = summary(rec)
         out = inspect_report(info, rec.scenario)
         if opts.plot:
-            plot(rec, Path(opts.plot))
+            plot(rec, checked.path("--plot"))
     _print_summary(info, report)
     if opts.compare:
         _print_comparison(opts.compare, info, out, report)
@@ -100,7 +100,7 @@ def _check_outputs(opts: InspectOptions):
     from ..scenario import input_files
 
     video = opts.video_options
-    outputs = [Output("--json", opts.json, STREAM), Output("--plot", opts.plot, FILE, suffixes=PLOT_SUFFIXES, needs=("matplotlib",)),
+    outputs = [Output("--json", opts.json, STREAM), Output("--plot", opts.plot, STREAM, suffixes=PLOT_SUFFIXES, needs=("matplotlib",)),
                Output("--video", opts.video, FILE, devices=False, needs=("av",)),
                Output("--still", video.still if video else None, FILE, devices=False)]
     inputs = [("the recording", opts.recording), ("--compare", opts.compare)]

@@ -8,6 +8,7 @@ recording made at ``recording.truth_rate = run.sample_rate`` (the default) they 
 
 from __future__ import annotations
 
+import io
 import shutil
 import subprocess
 import sys
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import HylosError
-from ..files import atomic_path, pyplot
+from ..files import pyplot, write_bytes
 from ..signals import interrupt_since
 from ..sim.config import BoundsConfig
 from ..sim.metrics import METRICS, SOURCES, time_ns
@@ -247,7 +248,8 @@ def summary(rec: RecordingReader) -> dict:
 
 
 def plot(rec: RecordingReader, out: Path) -> None:
-    """Pitch and roll against the ground slope, with the bounds, to a PNG (needs matplotlib)."""
+    """Pitch and roll against the ground slope, with the bounds, to a PNG, PDF or SVG by ``out``'s
+    suffix (``-``: a PNG on standard output); needs matplotlib."""
     plt = pyplot()
     bounds = rec.scenario.get("bounds", {})
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -265,6 +267,7 @@ def plot(rec: RecordingReader, out: Path) -> None:
     axes[1].set_xlabel("sim_time (s)")
     fig.suptitle(f"{rec.scenario.get('name', '')}: {rec.path.name}")
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110)
+    image = io.BytesIO()
+    fig.savefig(image, format=Path(out).suffix.lstrip(".").lower() if str(out) != "-" else "png", dpi=110)
     plt.close(fig)
+    write_bytes(out, image.getvalue(), "--plot")
