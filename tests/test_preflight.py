@@ -213,8 +213,9 @@ def test_a_path_fault_is_reported_before_a_missing_package(tmp_path, monkeypatch
         preflight([Output("--plot", tmp_path / "p.jpg", FILE, suffixes=PLOT_SUFFIXES, needs=("matplotlib",))])
     with pytest.raises(HylosError, match=r"folder .* does not exist$"):
         preflight([Output("--plot", tmp_path / "no" / "p.png", FILE, suffixes=PLOT_SUFFIXES, needs=("matplotlib",))])
-    with pytest.raises(HylosError, match="needs matplotlib"):
-        preflight([Output("--plot", tmp_path / "p.png", FILE, suffixes=PLOT_SUFFIXES, needs=("matplotlib",))])
+    for path in (tmp_path / "p.png", "-"):  # standard output too
+        with pytest.raises(HylosError, match="needs matplotlib"):
+            preflight([Output("--plot", path, STREAM, suffixes=PLOT_SUFFIXES, needs=("matplotlib",))])
 
 
 # --- the commands' shape -----------------------------------------------------------------------------

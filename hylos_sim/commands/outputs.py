@@ -122,8 +122,8 @@ def preflight(outputs: Sequence[Output], inputs: Sequence[tuple[str, Any]] = ())
                 raise HylosError(f"{o.flag} -: standard output ('-') {only}: give a file name")
             on_stdout.append(o.flag)
             paths.append(Path("-"))
-            continue
-        paths.append(_check_one(o))
+        else:
+            paths.append(_check_one(o))
         need_packages(o)
     if len(on_stdout) > 1:
         raise HylosError(f"{' and '.join(f + ' -' for f in on_stdout)}: one standard output holds one output: give the others a file name")
@@ -132,7 +132,7 @@ def preflight(outputs: Sequence[Output], inputs: Sequence[tuple[str, Any]] = ())
 
 
 def _check_one(o: Output) -> Path:
-    """One output's own faults (not '-'); returns its absolute path (a FIFO's or device's as given)."""
+    """One output's own faults (not '-'); returns its absolute path."""
     from ..files import OutputError, check_name_length, check_output
 
     raw = str(o.path)
