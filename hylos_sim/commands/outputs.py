@@ -167,10 +167,5 @@ def need_packages(o: Output) -> None:
 
 def check_plot(path: str) -> None:
     """--plot: writable, a suffix matplotlib writes, and matplotlib there (checked before the run or the
-    sweep, not after; the path's own faults first, so that the message does not depend on what is installed)."""
-    from ..files import check_output, need_matplotlib
-
-    check_output(path, "--plot")
-    if Path(path).suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise HylosError(f"--plot {path}: the plot is written as .png, .pdf or .svg (got {Path(path).suffix or 'no suffix'!r})")
-    need_matplotlib(f"--plot {path}")
+    sweep, not after): :func:`preflight` of that one output."""
+    preflight([Output("--plot", path, FILE, suffixes=PLOT_SUFFIXES, needs=("matplotlib",))])
