@@ -359,14 +359,6 @@ def write_json(target: str | Path, data, what: str = "--json") -> None:
     write_text(target, json.dumps(data, indent=2, sort_keys=True) + "\n", what)
 
 
-def need_matplotlib(what: str) -> None:
-    """Refuse an option that plots, before any work, when matplotlib is not installed."""
-    import importlib.util
-
-    if importlib.util.find_spec("matplotlib") is None:
-        raise HylosError(f"{what}: needs matplotlib, which is not installed: {PLOT_HINT}")
-
-
 def pyplot():
     """matplotlib's pyplot on the Agg backend, or a one-line error naming what to install."""
     try:
