@@ -84,6 +84,8 @@ def test_list_shows_scenarios_terrains_and_metrics():
     for name in ("paper_slopes", "flat_line", "paper_course", "irregular", "paper_seeds"):
         assert name in r.stdout
     assert "the paper's experiment" in r.stdout
+    flat = next(line for line in r.stdout.splitlines() if line.split()[:1] == ["flat_line"])
+    assert flat.endswith("[tags: ci, flat]")  # what check --tag selects by
     r = cli("list", "--metrics")
     assert "pitch_error_max_deg" in r.stdout and "deg" in r.stdout
 

@@ -29,7 +29,11 @@ def _describe(path: Path) -> str:
         return f"(unreadable: {exc.message})"
     if not isinstance(data, dict):
         return ""
-    return data.get("description") or data.get("terrain", {}).get("description") or data.get("sweep", {}).get("description", "")
+    text = data.get("description") or data.get("terrain", {}).get("description") or data.get("sweep", {}).get("description", "")
+    tags = data.get("tags")  # a scenario's tags, for check --tag (a bad value is the scenario loader's to refuse)
+    if isinstance(tags, list) and tags and all(isinstance(t, str) for t in tags):
+        text += f" [tags: {', '.join(tags)}]"
+    return text
 
 
 def listing(opts: ListOptions) -> str:
