@@ -258,6 +258,8 @@ def run_batch(scenario: str, points: list[dict], rrd_dir: str | None = None, nth
     except Exception:  # the batch itself failed (not one of its worlds): the runs one at a time instead
         for s in sinks:
             s.close("batch failed")
+        for sim in sims:  # their external controllers' processes too
+            sim.close()
         done = [run_one(scenario, row["overrides"], rrd_dir) for row in built]
         by_id = {r["run_id"]: r for r in done}
         return [by_id.get(r["run_id"], r) for r in rows]

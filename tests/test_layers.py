@@ -58,6 +58,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("hylos_sim", "hylos_sim.errors", "hylos_sim.files", "hylos_sim.config", "hylos_sim.signals",
               "hylos_sim.version", "hylos_sim.machine", "hylos_sim.data", "hylos_sim.term")),
     ("control", ("hylos_sim.control",)),  # the robot's software: numpy only
+    ("remote", ("hylos_sim.remote",)),  # controllers in their own process: the protocol, the port, the client
     ("world", ("hylos_sim.world",)),  # terrains and paths
     ("plant", ("hylos_sim.plant",)),  # the MuJoCo model, sensors, probes
     ("sim", ("hylos_sim.sim",)),  # the closed loop, its logs, the metrics

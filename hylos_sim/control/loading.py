@@ -52,6 +52,20 @@ class ControllerConfig(Config):
     options: dict[str, Any] = field({}, doc="the controller's options (context.options); the paper's: the keys of "
                                     "its own table, below")
     search_path: str = field("", doc="folder searched for the controller's module after the Python path (default: the scenario's folder)")
+    # a controller in its own process, in any language (docs/protocol.md, hylos_sim/remote/)
+    external: str = field("", doc="a command that runs the controller in its own process, started with its address in "
+                          "HYLOS_SIM_CONTROLLER; 'class' is then not built and its options are sent (docs/protocol.md)")
+    external_address: str = field("", doc="connect to a controller already listening: 'unix:PATH' or 'tcp:HOST:PORT'")
+    external_transport: str = field("unix", doc="the socket a started controller connects to: a Unix socket in a "
+                                    "private folder, or TCP on 127.0.0.1", choices=("unix", "tcp"))
+    external_deadline: float = field(5.0, unit="s", doc="wall-clock time the controller has to answer a tick", gt=0.0, le=3600.0)
+    external_start_deadline: float = field(30.0, unit="s", doc="wall-clock time the controller has to connect and "
+                                           "answer the handshake", gt=0.0, le=3600.0)
+
+    @property
+    def is_external(self) -> bool:
+        """The controller runs in its own process (``external`` or ``external_address``)."""
+        return bool(self.external or self.external_address)
 
     @property
     def is_paper(self) -> bool:
@@ -63,6 +77,7 @@ class ControllerConfig(Config):
         scenario as run holds every value the controller used."""
         if not _NAME.fullmatch(self.cls):
             raise ConfigError(source, f"{prefix}.class" if prefix else "class", f"must be 'package.module:Name' (got {self.cls!r})")
+        _check_external(self, source, f"{prefix}." if prefix else "")
         if self.is_paper:
             where = f"{prefix}.options" if prefix else "options"
             if not isinstance(self.options, dict):
@@ -82,6 +97,22 @@ class ControllerConfig(Config):
         if cls is PaperController and self.paper is not None:
             return paper_options(self.paper)
         return dict(self.options)
+
+
+_ADDRESS = re.compile(r"unix:.+|tcp:(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):[0-9]{1,5}")
+
+
+def _check_external(cfg: ControllerConfig, source, prefix: str) -> None:
+    """``external`` and ``external_address`` are one or the other; an address is ``unix:PATH`` or
+    ``tcp:HOST:PORT`` (hylos_sim/remote/protocol.py parses it)."""
+    if cfg.external and cfg.external_address:
+        raise ConfigError(source, f"{prefix}external_address", "is given with controller.external: the simulator "
+                          "either starts the controller (external) or connects to one listening (external_address)")
+    if cfg.external and not cfg.external.split():
+        raise ConfigError(source, f"{prefix}external", "is blank: give the command that runs the controller")
+    a = cfg.external_address
+    if a and (not _ADDRESS.fullmatch(a) or (a.startswith("tcp:") and not 0 < int(a.rsplit(":", 1)[1]) < 65536)):
+        raise ConfigError(source, f"{prefix}external_address", f"must be 'unix:PATH' or 'tcp:HOST:PORT' (got {a!r})")
 
 
 def migrate_paper_keys(table: Any, source: str, prefix: str = "controller", strict: bool = True,

@@ -171,8 +171,12 @@ class LockStep:
 
     def run(self, on_tick: Callable[[int, Simulation], None] | None = None) -> list[RunResult]:
         start = time.perf_counter()
-        while self.step(on_tick):
-            pass
+        try:
+            while self.step(on_tick):
+                pass
+        finally:  # each world's external controller process ends with the batch, however it ends
+            for s in self.sims:
+                s.close()
         wall = time.perf_counter() - start
         return [s.result(self.errors[k], wall) for k, s in enumerate(self.sims)]
 

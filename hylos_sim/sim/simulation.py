@@ -23,13 +23,14 @@ import mujoco
 import numpy as np
 
 from ..config import to_dict
-from ..control.loading import CONTROLLER_STDOUT, build_controller, class_name, describe
-from ..control.ports import ControllerOutputError, as_output
+from ..control.loading import CONTROLLER_STDOUT, build_controller, class_name, describe, load_controller_class
+from ..control.ports import ControllerContext, ControllerOutputError, as_output
 from ..errors import ConfigError, SimulationError
 from ..plant.model import Indices, build_model, rest_on_terrain, robot_params
 from ..plant.sampling import SENSORS_OFF, ProbeReader, tick_segments
 from ..plant.sensors import SensorSuite
 from ..machine import available_memory
+from ..remote.port import ExternalController, external_controller
 from ..world.paths import build_path
 from ..world.terrain import build_terrain
 from ..world.terrain_kinds import heightmap_path
@@ -147,6 +148,14 @@ def check_placement(sc: Scenario, terrain):
     return path
 
 
+def _external(sc: Scenario, context: dict) -> ExternalController:
+    """The scenario's external controller, given the options its ``controller.class`` would get
+    in this process (the paper's, validated and complete, by default)."""
+    cfg = sc.controller
+    cls = load_controller_class(cfg.cls, sc.source, sc.controller_search_dir)
+    return external_controller(cfg, ControllerContext(options=cfg.context_options(cls, sc.source), **context))
+
+
 class ControllerError(SimulationError):
     """The controller raised, or returned targets that are not (4, 4); the run stops there."""
 
@@ -185,7 +194,9 @@ class Simulation:
         rng = np.random.default_rng(run.seed)
         self.sensors = SensorSuite(self.model, sc.sensors, 1.0 / run.sample_rate, rng)
         context = {"params": self.params, "path": self.path, "dt": 1.0 / run.control_rate}
-        if controller is None or isinstance(controller, type):
+        if controller is None and sc.controller.is_external:  # in its own process (hylos_sim/remote, docs/protocol.md)
+            self.controller = _external(sc, context)
+        elif controller is None or isinstance(controller, type):
             self.controller = build_controller(sc.controller, context, sc.source, sc.controller_search_dir, controller)
         else:
             self.controller = controller
@@ -352,11 +363,18 @@ class Simulation:
             tilt = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
             raise SimulationError(f"tipover: platform tilted {tilt:.0f} deg", self.time)
 
+    def close(self) -> None:
+        """End what the run holds outside this process: an external controller's process (a
+        controller of the port otherwise holds nothing to end). Called when the run ends, however."""
+        if isinstance(self.controller, ExternalController):
+            self.controller.close()
+
     def run(self, on_tick: Callable[["Simulation"], None] | None = None) -> RunResult:
         """Run to the end (or to the first SimulationError); returns the logs and the metrics.
 
         ``on_tick(sim)`` is called after every control tick (recording, progress). A
-        KeyboardInterrupt propagates; ``result()`` then gives what was run so far.
+        KeyboardInterrupt propagates; ``result()`` then gives what was run so far. The run's
+        external controller process is ended on every path (:meth:`close`).
         """
         start = _time.perf_counter()
         error = None
@@ -367,6 +385,8 @@ class Simulation:
             self.flush_ticks()
         except SimulationError as exc:
             error = exc
+        finally:
+            self.close()
         wall = _time.perf_counter() - start
         return self.result(error, wall)
 
