@@ -29,6 +29,7 @@ import time
 import weakref
 from typing import Any
 
+from ..errors import ConfigError
 from ..control.ports import ControllerContext, ControllerOutputError, ControlOutput, SENSOR_FIELDS, Measurement
 from . import protocol as proto
 from .messages import MeasurementCodec, decode_targets, encode_hello
@@ -74,8 +75,8 @@ class ExternalController:
     """The port's controller for ``controller.external`` / ``external_address`` (module docstring)."""
 
     def __init__(self, context: ControllerContext, command: str = "", address: str = "", transport: str = "unix",
-                 deadline: float = 5.0, start_deadline: float = 30.0, name: str = ""):
-        self.context = context
+                 deadline: float = 5.0, start_deadline: float = 30.0, name: str = "", source: str = ""):
+        self.context, self.source = context, source
         self.command, self.address = command, address
         self.deadline, self.start_deadline = deadline, start_deadline
         self.label = f"external controller {command!r}" if command else f"external controller at {address}"
@@ -115,7 +116,7 @@ class ExternalController:
             self._held["proc"] = self.proc
         except OSError as exc:
             self.close()
-            raise ExternalError(f"{self.label}: cannot start it: {exc.strerror or exc}") from None
+            raise ConfigError(self.source, "controller.external", f"cannot start {argv[0]!r}: {exc.strerror or exc}") from None
 
     def _exit_note(self) -> str:
         if self.proc is None:
@@ -281,7 +282,7 @@ def _has_fileno(stream) -> bool:
         return False
 
 
-def external_controller(cfg, context: ControllerContext) -> ExternalController:
+def external_controller(cfg, context: ControllerContext, source: str = "") -> ExternalController:
     """The external controller a scenario's ``[controller]`` table (:class:`~hylos_sim.control.loading.ControllerConfig`) names."""
     return ExternalController(context, cfg.external, cfg.external_address, cfg.external_transport,
-                              cfg.external_deadline, cfg.external_start_deadline, cfg.cls)
+                              cfg.external_deadline, cfg.external_start_deadline, cfg.cls, source)

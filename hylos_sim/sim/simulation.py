@@ -153,7 +153,7 @@ def _external(sc: Scenario, context: dict) -> ExternalController:
     in this process (the paper's, validated and complete, by default)."""
     cfg = sc.controller
     cls = load_controller_class(cfg.cls, sc.source, sc.controller_search_dir)
-    return external_controller(cfg, ControllerContext(options=cfg.context_options(cls, sc.source), **context))
+    return external_controller(cfg, ControllerContext(options=cfg.context_options(cls, sc.source), **context), sc.source)
 
 
 class ControllerError(SimulationError):

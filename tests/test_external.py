@@ -1,0 +1,241 @@
+"""External controllers (hylos_sim/remote, docs/protocol.md): the paper's controller served by the
+Python client in its own process gives bit-identical runs; every fault of the peer stops the run
+with exit code 3 naming the tick and the cause, keeps the JSON of what ran, and ends the process.
+
+No test sleeps: a client that must be late blocks opening a fifo nobody writes, a client that
+must never connect blocks the same way; the simulator's deadlines (set small) end them."""
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hylos_sim import Simulation
+from hylos_sim.scenario import SCENARIO_DIR, load_scenario
+
+PAPER = "hylos_sim.control.paper:PaperController"
+SERVE_PAPER = f"{shlex.quote(sys.executable)} -m hylos_sim.remote {PAPER}"
+FLAT = SCENARIO_DIR / "flat_line.toml"
+SLOPES = SCENARIO_DIR / "paper_slopes.toml"
+
+
+def same(a, b) -> bool:
+    return np.array_equal(a, b, equal_nan=True)
+
+
+def assert_identical(alone, other):
+    assert alone.error is None and other.error is None, (alone.error, other.error)
+    assert alone.truth.n == other.truth.n and alone.ticks.n == other.ticks.n
+    for f in alone.truth.FIELDS:
+        assert same(alone.truth.view(f), other.truth.view(f)), f
+    names = ["time", "measured", "localisation", "targets", *alone.ticks.diagnostics]
+    assert list(alone.ticks.diagnostics) == list(other.ticks.diagnostics)
+    for name in names:
+        assert same(alone.ticks.array(name), other.ticks.array(name)), name
+    assert alone.metrics.keys() == other.metrics.keys()
+    for k, v in alone.metrics.items():
+        assert same(v, other.metrics[k]), k
+
+
+@pytest.mark.parametrize("scenario,overrides", [
+    (FLAT, {"run.seed": 0}), (FLAT, {"run.seed": 7}),
+    (SLOPES, {"run.duration": 10.0, "run.seed": 0}), (SLOPES, {"run.duration": 10.0, "run.seed": 3}),
+    (SLOPES, {"run.duration": 10.0, "run.seed": 11}),
+])
+def test_the_paper_served_by_the_python_client_is_bit_identical(scenario, overrides):
+    alone = Simulation(load_scenario(scenario, overrides)).run()
+    sim = Simulation(load_scenario(scenario, {**overrides, "controller.external": SERVE_PAPER}))
+    remote = sim.run()
+    assert_identical(alone, remote)
+    port = sim.controller
+    assert port.handshake["peer"] == PAPER and port.handshake["protocol"] == 1
+    assert len(port.round_trips) == remote.ticks.n
+    assert port.proc.poll() == 0  # it exited on BYE, by itself
+
+
+def test_tcp_and_a_controller_already_listening(tmp_path):
+    ov = {"run.duration": 2.0}
+    alone = Simulation(load_scenario(FLAT, ov)).run()
+    tcp = Simulation(load_scenario(FLAT, {**ov, "controller.external": SERVE_PAPER, "controller.external_transport": "tcp"}))
+    assert tcp.controller.address.startswith("tcp:127.0.0.1:")  # loopback only
+    assert_identical(alone, tcp.run())
+    sock = tmp_path / "ctl.sock"
+    server = subprocess.Popen([sys.executable, "-m", "hylos_sim.remote", PAPER, "--listen", f"unix:{sock}", "--once"],
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        assert "serving" in server.stderr.readline()  # it listens: the simulator may connect
+        listening = Simulation(load_scenario(FLAT, {**ov, "controller.external_address": f"unix:{sock}"}))
+        assert_identical(alone, listening.run())
+        assert server.wait(timeout=60) == 0
+    finally:
+        server.kill()
+        server.wait()
+
+
+def test_keys_are_checked_with_one_line_errors():
+    from hylos_sim.errors import ConfigError
+
+    cases = [({"controller.external": SERVE_PAPER, "controller.external_address": "unix:/x"}, "external_address"),
+             ({"controller.external_address": "http://x"}, "must be 'unix:PATH' or 'tcp:HOST:PORT'"),
+             ({"controller.external_address": "tcp:localhost:70000"}, "must be 'unix:PATH'"),
+             ({"controller.external": "  "}, "is blank"),
+             ({"controller.external_deadline": 0.0}, "external_deadline"),
+             ({"controller.external_transport": "udp"}, "external_transport")]
+    for overrides, words in cases:
+        with pytest.raises(ConfigError, match=words):
+            load_scenario(FLAT, overrides)
+
+
+# -- faults ---------------------------------------------------------------------------------------
+
+CLIENT_HEAD = """\
+import os, socket, struct, sys
+import numpy as np
+from hylos_sim.remote import protocol as p
+from hylos_sim.remote.messages import decode_hello
+sys.excepthook = lambda *exc: None  # the simulator closing on it ends it quietly: its traceback is not the test's
+kind, addr = p.parse_address(os.environ[p.ENV_ADDRESS])
+s = socket.socket(kind, socket.SOCK_STREAM)
+s.connect(addr)
+k, _, hello = p.recv_frame(s, None, p.MAX_SIM_FRAME)
+decode_hello(hello)
+s.sendall(p.frame(p.READY, 0, p.Writer().string("fault").bytes()))
+def targets(seq, t):
+    s.sendall(p.frame(p.TARGETS, seq, p.Writer().arrays([("targets", t)]).bytes()))
+tick = 0
+while True:
+    k, seq, body = p.recv_frame(s, None, p.MAX_SIM_FRAME)
+    if k == p.BYE:
+        sys.exit(0)
+    if tick < 3:
+        targets(seq, np.zeros((4, 4)))
+        tick += 1
+        continue
+"""
+
+FAULTS = {  # what the client does at tick 3 -> the words the error names
+    "exits": ("    sys.exit(4)\n", "closed the connection during the measurement (the process exited with code 4)"),
+    "disconnects": ("    s.close()\n    open(os.environ['FIFO']).read()\n", "closed the connection during the measurement"),
+    "wrong_shape": ("    targets(seq, np.zeros((3, 4)))\n", "sent targets of shape (3, 4), expected (4, 4)"),
+    "nan": ("    t = np.zeros((4, 4)); t[1, 3] = np.nan\n    targets(seq, t)\n",
+            "sent a target that is not finite (nan) at leg 1, actuator 3"),
+    "garbage": ("    s.sendall(b'GET / HTTP/1.1\\r\\n\\r\\n')\n", "sent bytes that are not a frame"),
+    "oversized": ("    s.sendall(struct.pack('<4sHHII', b'HYLS', 1, p.TARGETS, seq, 1 << 30))\n",
+                  "announced a TARGETS frame of 1073741824 bytes, more than the limit of 1048576"),
+    "wrong_tick": ("    targets(seq + 1, np.zeros((4, 4)))\n", "answered for tick 4, expected 3"),
+    "floods": ("    targets(seq, np.zeros((4, 4)))\n    targets(seq, np.zeros((4, 4)))\n",
+               "bytes it was not asked for (a frame before the tick's measurement: flooding)"),
+    "late": ("    open(os.environ['FIFO']).read()\n", "no answer to the measurement within 0.5 s (controller.external_deadline)"),
+    "reports": ("    s.sendall(p.frame(p.ERROR, seq, p.Writer().string('motor 3 \\x1b[31mfault').bytes()))\n",
+                "reported an error: motor 3 ?[31mfault"),
+}
+
+
+def run_cli(tmp_path: Path, command: str, *extra: str, env=None) -> subprocess.CompletedProcess:
+    args = [sys.executable, "-m", "hylos_sim", "run", str(FLAT), "--no-rrd", "--quiet", "--json", "m.json",
+            "--set", "run.duration=2.0", "--set", f"controller.external={json.dumps(command)}",
+            "--set", "controller.external_deadline=0.5", "--set", "controller.external_start_deadline=2.0", *extra]
+    return subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "FIFO": str(tmp_path / "fifo"), **(env or {})})
+
+
+def assert_no_process_left(tmp_path: Path) -> None:
+    """No process whose command line names this test's folder is alive (the client's own command
+    line names its file in tmp_path)."""
+    left = []
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+                state = [ln for ln in Path(f"/proc/{pid}/status").read_text().splitlines() if ln.startswith("State:")]
+            except OSError:
+                continue
+            if str(tmp_path) in cmd and not any("zombie" in s for s in state):
+                left.append(cmd)
+    assert not left, left
+
+
+def assert_stopped(r, tmp_path: Path, words: str, tick: int, t: float) -> dict:
+    assert r.returncode == 3, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert f"simulation stopped at t = {t:.3f} s" in r.stderr and f"tick {tick}: " in r.stderr, r.stderr
+    assert words in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    report = json.loads((tmp_path / "m.json").read_text())  # kept, and valid
+    assert report["status"].startswith("stopped") and words in report["error"]
+    assert report["metrics"]["sim_time_s"] == pytest.approx(t)
+    assert lines
+    assert_no_process_left(tmp_path)
+    return report
+
+
+@pytest.mark.parametrize("fault", sorted(FAULTS))
+def test_a_faulty_client_stops_the_run_with_exit_3(tmp_path, fault):
+    os.mkfifo(tmp_path / "fifo")
+    body, words = FAULTS[fault]
+    client = tmp_path / f"client_{fault}.py"
+    client.write_text(CLIENT_HEAD + body)
+    r = run_cli(tmp_path, f"{shlex.quote(sys.executable)} {shlex.quote(str(client))}")
+    tick = 4 if fault == "floods" else 3  # the unasked frame is seen before the next tick's measurement
+    assert_stopped(r, tmp_path, words, tick, tick / 10)
+
+
+def test_a_client_that_never_connects_or_exits_first(tmp_path):
+    os.mkfifo(tmp_path / "fifo")
+    never = tmp_path / "never.py"
+    never.write_text("import os\nopen(os.environ['FIFO']).read()\n")
+    r = run_cli(tmp_path, f"{shlex.quote(sys.executable)} {shlex.quote(str(never))}")
+    assert_stopped(r, tmp_path, "did not connect within 2 s (controller.external_start_deadline)", 0, 0.0)
+    gone = tmp_path / "gone.py"
+    gone.write_text("import sys\nsys.exit(7)\n")
+    r = run_cli(tmp_path, f"{shlex.quote(sys.executable)} {shlex.quote(str(gone))}")
+    assert_stopped(r, tmp_path, "exited before it connected (the process exited with code 7)", 0, 0.0)
+    r = run_cli(tmp_path, str(tmp_path / "no_such_program"))
+    assert r.returncode == 2 and "controller.external: cannot start" in r.stderr, r.stderr  # bad input, before the run
+    assert "Traceback" not in r.stderr
+
+
+def test_the_served_controller_raising_is_reported(tmp_path):
+    (tmp_path / "raiser.py").write_text(
+        "from hylos_sim.control.paper import PaperController\n"
+        "class Raiser(PaperController):\n"
+        "    def step(self, m):\n"
+        "        if m.time > 0.45:\n"
+        "            raise RuntimeError('wheel 2 lost')\n"
+        "        return super().step(m)\n")
+    cmd = f"{shlex.quote(sys.executable)} -m hylos_sim.remote raiser:Raiser --search-path {shlex.quote(str(tmp_path))}"
+    r = run_cli(tmp_path, cmd)
+    assert_stopped(r, tmp_path, "reported an error: the controller raised RuntimeError: wheel 2 lost", 5, 0.5)
+
+
+def test_ctrl_c_and_sigterm_end_the_controller_process(tmp_path):
+    """The simulator interrupted while it waits on the client: exit 130 / 143, the JSON kept, no
+    process left behind."""
+    import signal
+
+    os.mkfifo(tmp_path / "fifo")
+    client = tmp_path / "client_hold.py"
+    client.write_text(CLIENT_HEAD + "    print('holding', file=sys.stderr, flush=True)\n    open(os.environ['FIFO']).read()\n")
+    for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
+        args = [sys.executable, "-m", "hylos_sim", "run", str(FLAT), "--no-rrd", "--quiet", "--json", "m.json",
+                "--set", "run.duration=2.0", "--set", f"controller.external={json.dumps(f'{sys.executable} {client}')}",
+                "--set", "controller.external_deadline=600"]
+        proc = subprocess.Popen(args, cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+                                env={**os.environ, "FIFO": str(tmp_path / "fifo")})
+        try:
+            for line in proc.stderr:
+                if "holding" in line:
+                    break
+            proc.send_signal(sig)
+            assert proc.wait(timeout=60) == code
+        finally:
+            proc.kill()
+            proc.wait()
+        report = json.loads((tmp_path / "m.json").read_text())
+        assert report["metrics"]["sim_time_s"] == pytest.approx(0.3)
+        assert_no_process_left(tmp_path)
