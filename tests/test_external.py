@@ -239,3 +239,39 @@ def test_ctrl_c_and_sigterm_end_the_controller_process(tmp_path):
         report = json.loads((tmp_path / "m.json").read_text())
         assert report["metrics"]["sim_time_s"] == pytest.approx(0.3)
         assert_no_process_left(tmp_path)
+
+
+# -- the C client ---------------------------------------------------------------------------------
+
+C_DIR = Path(__file__).resolve().parent.parent / "clients" / "c"
+
+
+@pytest.fixture(scope="module")
+def c_controller(tmp_path_factory):
+    import shutil
+
+    cc = shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) on this machine")
+    exe = tmp_path_factory.mktemp("c") / "flat_line_controller"
+    r = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-o", str(exe),
+                        str(C_DIR / "flat_line_controller.c"), str(C_DIR / "hylos_client.c"), "-lm"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return exe
+
+
+def test_the_c_example_passes_flat_line_and_runs_bit_identically_twice(c_controller):
+    from hylos_sim.run import run_scenario
+
+    runs = []
+    for _ in range(2):
+        sim = Simulation(load_scenario(FLAT, {"controller.external": shlex.quote(str(c_controller))}))
+        out = run_scenario(sim)
+        assert out.status == "complete" and not out.failures, (out.status, out.failures)
+        assert sim.controller.handshake["peer"] == "c example: flat_line_controller"
+        assert sim.controller.proc.poll() == 0
+        runs.append(out.result)
+    assert_identical(*runs)
+    paper = Simulation(load_scenario(FLAT)).run()  # another controller: the comparison above can tell
+    assert not same(paper.ticks.array("targets"), runs[0].ticks.array("targets"))
