@@ -275,3 +275,19 @@ def test_the_c_example_passes_flat_line_and_runs_bit_identically_twice(c_control
     assert_identical(*runs)
     paper = Simulation(load_scenario(FLAT)).run()  # another controller: the comparison above can tell
     assert not same(paper.ticks.array("targets"), runs[0].ticks.array("targets"))
+
+
+def test_the_protocol_page_is_enough_for_a_client(tmp_path):
+    """docs/protocol.md's client, as printed (the standard library only), drives a run to its end."""
+    import re
+
+    page = (Path(__file__).resolve().parent.parent / "docs" / "protocol.md").read_text()
+    (code,) = [b for b in re.findall(r"```python\n(.*?)```", page, re.S) if "minimal_client.py" in b]
+    (tmp_path / "minimal_client.py").write_text(code)
+    sim = Simulation(load_scenario(FLAT, {"run.duration": 2.0, "controller.external":
+                                          f"{shlex.quote(sys.executable)} {shlex.quote(str(tmp_path / 'minimal_client.py'))}"}))
+    result = sim.run()
+    assert result.error is None and result.ticks.n == 20
+    assert same(result.ticks.array("targets")[5], np.tile([0.0, 0.0, 0.0, 3.0], 4))
+    assert sim.controller.handshake["peer"] == "minimal python client" and sim.controller.proc.poll() == 0
+    assert result.metrics["distance_m"] > 0.1  # the wheels turned the way the page says
