@@ -291,3 +291,56 @@ def test_the_protocol_page_is_enough_for_a_client(tmp_path):
     assert same(result.ticks.array("targets")[5], np.tile([0.0, 0.0, 0.0, 3.0], 4))
     assert sim.controller.handshake["peer"] == "minimal python client" and sim.controller.proc.poll() == 0
     assert result.metrics["distance_m"] > 0.1  # the wheels turned the way the page says
+
+
+# -- the link to the amplifiers: latency, jitter, lost commands -----------------------------------
+
+class Counting:
+    """Tick k's targets are all k / 1000 rad/s: which command is in force is read off the log."""
+
+    def __init__(self, context):
+        self.k = 0
+
+    def step(self, m):
+        self.k += 1
+        return np.full((4, 4), (self.k - 1) / 1000.0)
+
+
+def in_force(overrides):
+    sim = Simulation(load_scenario(FLAT, {"run.duration": 3.0, **overrides}), controller=Counting)
+    result = sim.run()
+    assert result.error is None
+    targets = result.ticks.array("targets")
+    assert (targets == targets[:, :1]).all()
+    age = result.ticks.array("transport_age") if "transport_age" in result.ticks.diagnostics else None
+    return np.round(targets[:, 0] * 1000).astype(int), age
+
+
+def test_latency_is_latched_at_the_ticks_and_a_lost_command_leaves_the_last_in_force():
+    plain, age = in_force({})
+    assert (plain == np.arange(30)).all() and age is None  # off by default: no link, no column
+    late, age = in_force({"plant.transport_latency": 0.15})  # 1.5 periods: latched 2 ticks later
+    assert (late[:2] == 0).all() and (late[2:] == np.arange(28)).all()
+    assert (age[:2] == -1).all() and (age[2:] == 2).all()
+    lossy, age = in_force({"plant.transport_drop": 0.3, "plant.transport_jitter": 0.25, "run.seed": 5})
+    assert (np.diff(lossy) >= 0).all()  # never an older command after a newer one
+    held = np.diff(lossy) == 0
+    assert 3 <= held.sum() <= 25  # some commands lost or late, and held over
+    assert (lossy == in_force({"plant.transport_drop": 0.3, "plant.transport_jitter": 0.25, "run.seed": 5})[0]).all()
+    other, _ = in_force({"plant.transport_drop": 0.3, "plant.transport_jitter": 0.25, "run.seed": 6})
+    assert not (lossy == other).all()  # drawn from the run's seed
+
+
+def test_the_link_works_with_an_external_controller_and_its_keys_are_checked():
+    from hylos_sim.errors import ConfigError
+
+    ov = {"run.duration": 2.0, "plant.transport_latency": 0.1, "plant.transport_drop": 0.2}
+    alone = Simulation(load_scenario(FLAT, ov)).run()
+    sim = Simulation(load_scenario(FLAT, {**ov, "controller.external": SERVE_PAPER}))
+    assert_identical(alone, sim.run())
+    assert sim.controller.proc.poll() == 0  # ended through the link
+    for key, value, words in (("transport_latency", -0.1, r"must be at least 0.0 s \(got -0.1\)"),
+                              ("transport_drop", 1.0, r"must be less than 1.0 \(got 1.0\)"),
+                              ("transport_jitter", 11.0, r"must be at most 10.0 s \(got 11.0\)")):
+        with pytest.raises(ConfigError, match=f"plant.{key}: {words}"):
+            load_scenario(FLAT, {f"plant.{key}": value})

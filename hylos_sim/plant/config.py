@@ -128,6 +128,19 @@ class PlantConfig(Config):
                                               "winding temperature starts (default: models/servos.toml, 25 C)",
                                               ge=-40.0, le=100.0)
 
+    # the link from the controller to the amplifiers (hylos_sim/remote/transport.py, docs/protocol.md)
+    transport_latency: float = field(0.0, unit="s", doc="a command's delay to the amplifiers, which latch one a control "
+                                     "tick: rounded up to whole control periods (the delay within a tick: run.latency)",
+                                     ge=0.0, le=10.0)
+    transport_jitter: float = field(0.0, unit="s", doc="a uniform extra delay in [0, jitter) drawn per tick from the "
+                                    "run's seed", ge=0.0, le=10.0)
+    transport_drop: float = field(0.0, doc="the probability that a tick's command is lost (drawn from the run's seed); "
+                                  "a late or lost command leaves the last one in force", ge=0.0, lt=1.0)
+
+    @property
+    def transport_on(self) -> bool:
+        return bool(self.transport_latency or self.transport_jitter or self.transport_drop)
+
     def validate(self, source: str, prefix: str) -> None:
         """Refuse the DC motor's keys with another servo, and a supply too low to reach a servo's current limit."""
         for key in ("supply_voltage", "ambient_temperature"):

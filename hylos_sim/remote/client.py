@@ -5,7 +5,9 @@
 context it carries (the robot's parameters, the reference path, the control period, the
 options) and answers every MEASUREMENT with the controller's TARGETS and diagnostics, until BYE
 or the end of the connection. ``--listen ADDRESS`` serves connections instead (one controller
-per connection, each in a thread), for ``controller.external_address``.
+per connection, each in a thread), for ``controller.external_address``. ``--as-scenario`` instead
+of MODULE:CLASS serves the scenario's own ``controller.class`` (the HELLO names it), if it is one
+of the built-in controllers (the paper's, the preview's): one command for every shipped scenario.
 
 The class is the one named on the command line; nothing the simulator sends is imported or run.
 """
@@ -18,7 +20,7 @@ import socket
 import sys
 import threading
 
-from ..control.loading import CONTROLLER_STDOUT, describe, load_controller_class
+from ..control.loading import BUILTIN_CONTROLLERS, CONTROLLER_STDOUT, describe, load_controller_class
 from ..control.ports import SENSOR_FIELDS
 from . import protocol as proto
 from .messages import decode_hello, encode_targets
@@ -33,7 +35,7 @@ def _send_error(sock: socket.socket, seq: int, text: str) -> None:
         proto.send_all(sock, proto.frame(proto.ERROR, seq, proto.Writer().string(text[:4000]).bytes()), None)
 
 
-def serve(sock: socket.socket, name: str, search_dir: str | None = None) -> int:
+def serve(sock: socket.socket, name: str | None, search_dir: str | None = None) -> int:
     """Serve one connection with a new ``name`` controller: 0 after BYE, 1 on an error (reported
     to the simulator in an ERROR frame where the connection still stands)."""
     try:
@@ -42,6 +44,10 @@ def serve(sock: socket.socket, name: str, search_dir: str | None = None) -> int:
             raise ClientError(f"expected HELLO, got {proto.TYPE_NAMES[kind]}")
         hello = decode_hello(payload)
         SENSOR_FIELDS.update(hello.codec.sensors)
+        if name is None:  # --as-scenario: the scenario's controller.class, if it is a built-in one
+            name = str(hello.info.get("controller"))
+            if name not in BUILTIN_CONTROLLERS:
+                raise ClientError(f"--as-scenario serves the built-in controllers only, not {proto.printable(name)!r}")
         try:
             cls = load_controller_class(name, "hylos_sim.remote", search_dir, key="MODULE:CLASS")
         except Exception as exc:  # ConfigError: the class named on our command line
@@ -82,7 +88,7 @@ def _loop(sock: socket.socket, controller, codec) -> int:
         proto.send_all(sock, proto.frame(proto.TARGETS, seq, body), None)
 
 
-def run_connect(name: str, address: str, search_dir: str | None) -> int:
+def run_connect(name: str | None, address: str, search_dir: str | None) -> int:
     try:
         sock = proto.connect(address, None)
     except (OSError, ValueError) as exc:
@@ -92,7 +98,7 @@ def run_connect(name: str, address: str, search_dir: str | None) -> int:
         return serve(sock, name, search_dir)
 
 
-def run_listen(name: str, address: str, search_dir: str | None, once: bool = False,
+def run_listen(name: str | None, address: str, search_dir: str | None, once: bool = False,
                ready: threading.Event | None = None) -> int:
     """Listen on ``address`` and serve each connection with its own controller (``once``: one, then exit)."""
     family, where = proto.parse_address(address)
@@ -101,7 +107,7 @@ def run_listen(name: str, address: str, search_dir: str | None, once: bool = Fal
         listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     listener.bind(where)
     listener.listen(16)
-    print(f"hylos_sim.remote: serving {name} at {proto.format_address(family, listener.getsockname())}",
+    print(f"hylos_sim.remote: serving {name or 'the scenarios controllers'} at {proto.format_address(family, listener.getsockname())}",
           file=sys.stderr, flush=True)
     if ready is not None:
         ready.set()
@@ -121,6 +127,6 @@ def run_listen(name: str, address: str, search_dir: str | None, once: bool = Fal
                 os.unlink(where)
 
 
-def _serve_closing(sock: socket.socket, name: str, search_dir: str | None) -> None:
+def _serve_closing(sock: socket.socket, name: str | None, search_dir: str | None) -> None:
     with sock:
         serve(sock, name, search_dir)

@@ -31,6 +31,7 @@ from ..plant.sampling import SENSORS_OFF, ProbeReader, tick_segments
 from ..plant.sensors import SensorSuite
 from ..machine import available_memory
 from ..remote.port import ExternalController, external_controller
+from ..remote.transport import TransportLink
 from ..world.paths import build_path
 from ..world.terrain import build_terrain
 from ..world.terrain_kinds import heightmap_path
@@ -200,6 +201,10 @@ class Simulation:
             self.controller = build_controller(sc.controller, context, sc.source, sc.controller_search_dir, controller)
         else:
             self.controller = controller
+        if sc.plant.transport_on:  # latency, jitter, lost commands between the controller and the amplifiers
+            pl = sc.plant
+            self.controller = TransportLink(self.controller, context["dt"], pl.transport_latency, pl.transport_jitter,
+                                            pl.transport_drop, run.seed)
         self._controller_name = sc.controller.cls
         self.n_ticks = int(round(run.duration * run.control_rate))
         self.tick = 0
@@ -366,8 +371,9 @@ class Simulation:
     def close(self) -> None:
         """End what the run holds outside this process: an external controller's process (a
         controller of the port otherwise holds nothing to end). Called when the run ends, however."""
-        if isinstance(self.controller, ExternalController):
-            self.controller.close()
+        ctl = self.controller.controller if isinstance(self.controller, TransportLink) else self.controller
+        if isinstance(ctl, ExternalController):
+            ctl.close()
 
     def run(self, on_tick: Callable[["Simulation"], None] | None = None) -> RunResult:
         """Run to the end (or to the first SimulationError); returns the logs and the metrics.
