@@ -137,8 +137,8 @@ FAULTS = {  # what the client does at tick 3 -> the words the error names
 
 
 def run_cli(tmp_path: Path, command: str, *extra: str, env=None) -> subprocess.CompletedProcess:
-    args = [sys.executable, "-m", "hylos_sim", "run", str(FLAT), "--no-rrd", "--quiet", "--json", "m.json",
-            "--set", "run.duration=2.0", "--set", f"controller.external={json.dumps(command)}",
+    args = [sys.executable, "-m", "hylos_sim", "run", str(FLAT), *(() if "--rrd" in extra else ("--no-rrd",)),
+            "--quiet", "--json", "m.json", "--set", "run.duration=2.0", "--set", f"controller.external={json.dumps(command)}",
             "--set", "controller.external_deadline=0.5", "--set", "controller.external_start_deadline=2.0", *extra]
     return subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=120,
                           env={**os.environ, "FIFO": str(tmp_path / "fifo"), **(env or {})})
@@ -344,3 +344,25 @@ def test_the_link_works_with_an_external_controller_and_its_keys_are_checked():
                               ("transport_jitter", 11.0, r"must be at most 10.0 s \(got 11.0\)")):
         with pytest.raises(ConfigError, match=f"plant.{key}: {words}"):
             load_scenario(FLAT, {f"plant.{key}": value})
+
+
+def test_the_recording_names_the_external_controller_and_a_fault_keeps_it_valid(tmp_path):
+    from hylos_sim.record.readback import RecordingReader
+
+    r = run_cli(tmp_path, SERVE_PAPER, "--rrd", "ok.rrd")
+    assert r.returncode == 0, r.stderr
+    with RecordingReader(tmp_path / "ok.rrd") as rec:
+        assert rec.scenario["controller"]["external"] == SERVE_PAPER
+        shake = json.loads(rec.text("/meta/external_controller"))
+        assert shake["peer"] == PAPER and shake["protocol"] == 1 and shake["period_s"] == 0.1
+        assert ["alpha", [4]] in shake["measurement"]
+        assert rec.run_end["status"] == "complete"
+    os.mkfifo(tmp_path / "fifo")
+    client = tmp_path / "client_nan.py"
+    client.write_text(CLIENT_HEAD + FAULTS["nan"][0])
+    r = run_cli(tmp_path, f"{shlex.quote(sys.executable)} {shlex.quote(str(client))}", "--rrd", "nan.rrd")
+    assert_stopped(r, tmp_path, FAULTS["nan"][1], 3, 0.3)
+    with RecordingReader(tmp_path / "nan.rrd") as rec:
+        assert rec.run_end["status"].startswith("stopped") and "not finite" in rec.run_end["status"]
+        assert json.loads(rec.text("/meta/external_controller"))["peer"] == "fault"
+        assert len(rec.series("/posture/pitch/true")[0]) > 0

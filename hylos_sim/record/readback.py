@@ -113,6 +113,10 @@ class RecordingReader:
     def __exit__(self, *exc) -> None:
         self._server.__exit__(*exc)
 
+    def text(self, entity: str) -> str | None:
+        """A static text the recording holds (``/meta/external_controller``, say), or None."""
+        return self._static_text(entity)
+
     def _reached(self) -> str:
         """How much of the run a cut recording holds: the time its traces reach, and its size."""
         try:

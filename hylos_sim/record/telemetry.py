@@ -75,6 +75,9 @@ FOLLOW_FOV = 50.0  # deg, vertical
 SERVO_GROUPS = {"hip": 0, "knee": 1, "steer": 2, "wheel": 3}  # group -> joint index in JOINTS
 
 
+EXTERNAL_PATH = "/meta/external_controller"  # an external controller's handshake (docs/protocol.md), JSON text
+
+
 def _time(t) -> rr.TimeColumn:
     return rr.TimeColumn("sim_time", duration=time_ns(t).astype("timedelta64[ns]"))
 
@@ -105,6 +108,7 @@ class Telemetry:
             self._heat_done = 0  # samples integrated so far
         self._truth_sent = 0
         self._ticks_sent = 0
+        self._external_sent = False
 
     # --- static ---------------------------------------------------------------------------
 
@@ -251,6 +255,11 @@ class Telemetry:
         if b > a:
             self._ticks(a, b)
             self._ticks_sent = b
+        if getattr(rlog, "external", None) and not self._external_sent:  # an external controller's handshake, once it is done
+            import json
+
+            self.rec.log(EXTERNAL_PATH, rr.TextDocument(json.dumps(rlog.external, indent=1, sort_keys=True)), static=True)
+            self._external_sent = True
 
     def _scalars(self, path: str, t, values: np.ndarray) -> None:
         """One scalar series (n,) or several (n, k) at times ``t`` (array, or a prebuilt TimeColumn)."""

@@ -169,10 +169,10 @@ class ExternalController:
             r.end()
         except proto.ProtocolError as exc:
             raise self._fail(str(exc)) from None
-        self.handshake = {"protocol": proto.PROTOCOL_VERSION, "peer": peer, "address": self.address,
+        self.handshake.update({"protocol": proto.PROTOCOL_VERSION, "peer": peer, "address": self.address,
                           "command": self.command, "period_s": self.context.dt,
                           "measurement": [[n, list(s)] for n, s in self.codec.schema()],
-                          "connect_s": round(time.monotonic() - self._started, 6)}
+                          "connect_s": round(time.monotonic() - self._started, 6)})
 
     # -- the tick ---------------------------------------------------------------------------------
 

@@ -28,3 +28,4 @@ class RunLog:
     truth: Any  # hylos_sim.sim.truth.TruthLog
     ticks: Any  # hylos_sim.sim.ticks.TickLog
     time: float = 0.0
+    external: Any = None  # an external controller's handshake (a dict, filled at the first tick), or None

@@ -228,6 +228,9 @@ class Simulation:
         self.log = RunLog(sc, self.model, self.terrain, self.path, self.params, self.idx, self.truth, self.ticks,
                           float(self.data.time))
         self._platform_R = self.data.xmat[self.idx.platform]
+        ctl = self.controller.controller if isinstance(self.controller, TransportLink) else self.controller
+        if isinstance(ctl, ExternalController):
+            self.log.external = ctl.handshake  # filled in place at the handshake: the recording names it
         self._cos_tipover = float(np.cos(np.radians(TIPOVER_DEG)))
 
     @property
