@@ -366,3 +366,23 @@ def test_the_recording_names_the_external_controller_and_a_fault_keeps_it_valid(
         assert rec.run_end["status"].startswith("stopped") and "not finite" in rec.run_end["status"]
         assert json.loads(rec.text("/meta/external_controller"))["peer"] == "fault"
         assert len(rec.series("/posture/pitch/true")[0]) > 0
+
+
+def test_check_runs_external_controllers_in_its_workers_and_ends_them(tmp_path):
+    """`hylos-sim check` over two seeds: each world of each worker starts its own client (marked
+    by this test's folder on its command line) and ends it; the per-seed metrics are the in-process ones."""
+    serve = f"{SERVE_PAPER} --search-path {shlex.quote(str(tmp_path))}"
+    base = [sys.executable, "-m", "hylos_sim", "check", "flat_line", "--seeds", "2", "--no-rrd", "--quiet",
+            "--set", "run.duration=4.0"]
+    runs = {}
+    for name, extra in (("in", []), ("out", ["--set", f"controller.external={json.dumps(serve)}"])):
+        r = subprocess.run([*base, *extra, "--save-baseline", f"{name}.json"], cwd=tmp_path, capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode in (0, 1), r.stderr  # the gates judge 20 seeds: over 2 a gate may not hold
+        runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
+    assert_no_process_left(tmp_path)
+
+    inside, outside = runs["in"]["scenarios"]["flat_line"], runs["out"]["scenarios"]["flat_line"]
+    assert inside["seeds"] == outside["seeds"] == [0, 1]
+    assert outside["as_run"]["controller"]["external"] == serve
+    assert len(inside["metrics"]) == 2 and inside["metrics"] == outside["metrics"]  # the JSON's floats: every bit
