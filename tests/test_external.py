@@ -386,3 +386,31 @@ def test_check_runs_external_controllers_in_its_workers_and_ends_them(tmp_path):
     assert inside["seeds"] == outside["seeds"] == [0, 1]
     assert outside["as_run"]["controller"]["external"] == serve
     assert len(inside["metrics"]) == 2 and inside["metrics"] == outside["metrics"]  # the JSON's floats: every bit
+
+
+def test_a_measurement_crosses_the_wire_bit_for_bit_with_its_readings():
+    """The codec alone: every field, an optional one, a registered record reading, NaN, types kept."""
+    from hylos_sim.control.ports import HeightScan, Measurement
+    from hylos_sim.remote.messages import MeasurementCodec
+    from hylos_sim.remote.protocol import ProtocolError
+
+    rng = np.random.default_rng(1)
+    points = rng.normal(size=(7, 3))
+    points[2] = np.nan
+    m = Measurement(0.1 + 0.2, -1e-300, np.pi, *rng.normal(size=(3, 4)), 5e300, -0.0, 2.0,
+                    forces=rng.normal(size=(4, 3)), efforts=rng.normal(size=(4, 4)),
+                    readings={"heightscan": HeightScan(np.nan, points), "sonar": None})
+    sender = MeasurementCodec.of(m, {"heightscan", "sonar"})
+    receiver = MeasurementCodec.from_schema(sender.schema(), sender.sensors)
+    got = receiver.decode(sender.encode(m))
+    for name in ("time", "phi", "psi", "x", "y", "theta"):
+        assert type(getattr(got, name)) is float and same(getattr(got, name), getattr(m, name))
+    assert np.signbit(got.y)  # -0.0 stays -0.0
+    for name in ("alpha", "beta", "gamma", "forces", "efforts"):
+        assert same(getattr(got, name), getattr(m, name)) and getattr(got, name).flags.writeable
+    assert got.gyro is None and got.currents is None and got.readings["sonar"] is None
+    assert isinstance(got.heightscan, HeightScan) and same(got.heightscan.points, points)
+    with pytest.raises(ValueError, match="changed from shape"):
+        sender.encode(Measurement(0.0, 0.0, 0.0, *np.zeros((3, 4)), 0.0, 0.0, 0.0))  # forces went missing
+    with pytest.raises(ProtocolError, match="expected"):
+        receiver.decode(b"\0" * 16)
