@@ -198,6 +198,8 @@ def test_a_client_that_never_connects_or_exits_first(tmp_path):
     r = run_cli(tmp_path, str(tmp_path / "no_such_program"))
     assert r.returncode == 2 and "controller.external: cannot start" in r.stderr, r.stderr  # bad input, before the run
     assert "Traceback" not in r.stderr
+    r = run_cli(tmp_path, "python -c 'unbalanced")
+    assert r.returncode == 2 and "controller.external: cannot be split into words: No closing quotation" in r.stderr
 
 
 def test_the_served_controller_raising_is_reported(tmp_path):

@@ -99,15 +99,23 @@ class ExternalController:
     # -- the process and the socket ---------------------------------------------------------------
 
     def _start(self, command: str, transport: str) -> None:
-        argv = shlex.split(command)
-        if transport == "unix":
-            self.folder = self._held["folder"] = tempfile.mkdtemp(prefix="hylos-ctl-")  # 0700: this user's only
-            family, where = socket.AF_UNIX, os.path.join(self.folder, "controller.sock")
-        else:
-            family, where = socket.AF_INET, ("127.0.0.1", 0)  # loopback only
-        self.listener = socket.socket(family, socket.SOCK_STREAM)
-        self.listener.bind(where)
-        self.listener.listen(1)
+        try:
+            argv = shlex.split(command)
+        except ValueError as exc:
+            raise ConfigError(self.source, "controller.external", f"cannot be split into words: {exc}") from None
+        try:
+            if transport == "unix":
+                self.folder = self._held["folder"] = tempfile.mkdtemp(prefix="hylos-ctl-")  # 0700: this user's only
+                family, where = socket.AF_UNIX, os.path.join(self.folder, "controller.sock")
+            else:
+                family, where = socket.AF_INET, ("127.0.0.1", 0)  # loopback only
+            self.listener = socket.socket(family, socket.SOCK_STREAM)
+            self.listener.bind(where)
+            self.listener.listen(1)
+        except OSError as exc:  # a temporary folder too deep for a socket's path, say
+            self.close()
+            raise ConfigError(self.source, "controller.external_transport", f"cannot listen on a {transport} socket "
+                              f"({where}): {exc.strerror or exc}") from None
         self.address = proto.format_address(family, self.listener.getsockname())
         env = {**os.environ, proto.ENV_ADDRESS: self.address}
         try:
