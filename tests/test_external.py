@@ -416,3 +416,15 @@ def test_a_measurement_crosses_the_wire_bit_for_bit_with_its_readings():
         sender.encode(Measurement(0.0, 0.0, 0.0, *np.zeros((3, 4)), 0.0, 0.0, 0.0))  # forces went missing
     with pytest.raises(ProtocolError, match="expected"):
         receiver.decode(b"\0" * 16)
+
+
+def test_a_received_recording_naming_an_external_controller_needs_trust():
+    """check_trusted refuses a recording's external command unless trusted (the CLI's --from-rrd
+    passes the recorded controller.external to it)."""
+    from hylos_sim.control.loading import check_trusted
+    from hylos_sim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="controller.external: names an external controller"):
+        check_trusted(PAPER, "run.rrd", False, external="rm -rf ~")
+    check_trusted(PAPER, "run.rrd", True, external="./mine")
+    check_trusted(PAPER, "run.rrd", False)

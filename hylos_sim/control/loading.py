@@ -182,9 +182,13 @@ def describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def check_trusted(name: str, source: str, trusted: bool) -> None:
+def check_trusted(name: str, source: str, trusted: bool, external: str = "") -> None:
     """Refuse a controller a received file names (a recording) unless it is built in or ``trusted``:
-    building it imports its module, which runs its code (issue 23)."""
+    building it imports its module, which runs its code (issue 23). ``external``: the file's
+    ``controller.external`` (or ``external_address``): a command it would run, refused the same way."""
+    if external and not trusted:
+        raise ConfigError(source, "controller.external", f"names an external controller ({external!r}): replaying "
+                          f"it would run that command or reach that address; give {TRUST_FLAG} if you trust this recording")
     if not trusted and name not in BUILTIN_CONTROLLERS:
         raise ConfigError(source, "controller.class", f"{name!r} is not a built-in controller: replaying it would import "
                           f"and run its code; give {TRUST_FLAG} if you trust this recording")
