@@ -38,6 +38,7 @@ NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.]{0,63}")
 ENV_ADDRESS = "HYLOS_SIM_CONTROLLER"  # where a started controller finds the simulator
 
 _F64 = struct.Struct("<d")
+_NAMES: dict[bytes, str] = {}  # array names already checked, by their bytes
 _U32 = struct.Struct("<I")
 
 
@@ -95,11 +96,11 @@ class Reader:
     """Reads a payload, every read bounds-checked: a short payload is a :class:`ProtocolError`."""
 
     def __init__(self, data: bytes, what: str):
-        self.data = memoryview(data)
+        self.data = data if isinstance(data, bytes) else bytes(data)
         self.pos = 0
         self.what = what
 
-    def take(self, n: int) -> memoryview:
+    def take(self, n: int) -> bytes:
         if n < 0 or self.pos + n > len(self.data):
             raise ProtocolError(f"{self.what}: truncated (needs {self.pos + n} bytes, has {len(self.data)})")
         out = self.data[self.pos:self.pos + n]
@@ -124,15 +125,30 @@ class Reader:
         except UnicodeDecodeError:
             raise ProtocolError(f"{self.what}: a string that is not UTF-8") from None
 
+    def _need(self, n: int) -> None:
+        if self.pos + n > len(self.data):
+            raise ProtocolError(f"{self.what}: truncated (needs {self.pos + n} bytes, has {len(self.data)})")
+
     def _entry(self) -> tuple[str, tuple[int, ...]]:
-        raw = bytes(self.take(self.u8()))
-        name = raw.decode("ascii", "replace")
-        if not NAME.fullmatch(name):
-            raise ProtocolError(f"{self.what}: an array name that is not [A-Za-z_][A-Za-z0-9_.]{{0,63}}: {printable(name)!r}")
-        ndim = self.u8()
+        self._need(1)
+        size = self.data[self.pos]
+        self._need(2 + size)
+        raw = bytes(self.data[self.pos + 1:self.pos + 1 + size])
+        name = _NAMES.get(raw)
+        if name is None:
+            name = raw.decode("ascii", "replace")
+            if not NAME.fullmatch(name):
+                raise ProtocolError(f"{self.what}: an array name that is not [A-Za-z_][A-Za-z0-9_.]{{0,63}}: {printable(name)!r}")
+            if len(_NAMES) < 4096:
+                _NAMES[raw] = name
+        ndim = self.data[self.pos + 1 + size]
         if ndim > MAX_NDIM:
             raise ProtocolError(f"{self.what}: array {name!r} has {ndim} dimensions, more than {MAX_NDIM}")
-        return name, tuple(self.u32() for _ in range(ndim))
+        self.pos += 2 + size
+        self._need(4 * ndim)
+        shape = struct.unpack_from(f"<{ndim}I", self.data, self.pos)
+        self.pos += 4 * ndim
+        return name, shape
 
     def arrays(self, values: bool = True) -> list[tuple[str, object]]:
         """An array block: [(name, float or array)]; without ``values``: [(name, shape)]."""
@@ -146,8 +162,13 @@ class Reader:
                 out.append((name, shape))
                 continue
             count = math.prod(shape)
-            data = np.frombuffer(self.take(8 * count), dtype="<f8").astype(np.float64)
-            out.append((name, float(data[0]) if not shape else data.reshape(shape)))
+            self._need(8 * count)
+            if not shape:
+                out.append((name, _F64.unpack_from(self.data, self.pos)[0]))
+            else:
+                data = np.frombuffer(self.data, dtype="<f8", count=count, offset=self.pos).astype(np.float64)
+                out.append((name, data.reshape(shape)))
+            self.pos += 8 * count
         return out
 
     def end(self) -> None:
