@@ -428,3 +428,19 @@ def test_a_received_recording_naming_an_external_controller_needs_trust():
         check_trusted(PAPER, "run.rrd", False, external="rm -rf ~")
     check_trusted(PAPER, "run.rrd", True, external="./mine")
     check_trusted(PAPER, "run.rrd", False)
+
+
+def test_a_faulty_client_under_check_stops_its_run_with_exit_3_and_is_ended(tmp_path):
+    os.mkfifo(tmp_path / "fifo")
+    client = tmp_path / "client_late_check.py"
+    client.write_text(CLIENT_HEAD + FAULTS["late"][0])
+    cmd = f"{shlex.quote(sys.executable)} {shlex.quote(str(client))}"
+    r = subprocess.run([sys.executable, "-m", "hylos_sim", "check", "flat_line", "--seeds", "2", "--no-rrd", "--quiet",
+                        "--json", "c.json", "--set", "run.duration=2.0", "--set", f"controller.external={json.dumps(cmd)}",
+                        "--set", "controller.external_deadline=0.5"], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=600, env={**os.environ, "FIFO": str(tmp_path / "fifo")})
+    assert r.returncode == 3, r.stderr
+    report = (tmp_path / "c.json").read_text()
+    assert json.loads(report)["exit_code"] == 3  # kept, and valid
+    assert report.count("tick 3: no answer to the measurement within 0.5 s (controller.external_deadline)") >= 2  # both seeds
+    assert_no_process_left(tmp_path)
