@@ -444,3 +444,14 @@ def test_a_faulty_client_under_check_stops_its_run_with_exit_3_and_is_ended(tmp_
     assert json.loads(report)["exit_code"] == 3  # kept, and valid
     assert report.count("tick 3: no answer to the measurement within 0.5 s (controller.external_deadline)") >= 2  # both seeds
     assert_no_process_left(tmp_path)
+
+
+def test_as_scenario_serves_the_scenarios_own_built_in_controller():
+    ov = {"run.duration": 1.0}
+    serve = f"{shlex.quote(sys.executable)} -m hylos_sim.remote --as-scenario"
+    preview = SCENARIO_DIR / "paper_slopes_preview.toml"  # the preview controller, with the height scan's readings
+    for path in (FLAT, preview):
+        alone = Simulation(load_scenario(path, ov)).run()
+        sim = Simulation(load_scenario(path, {**ov, "controller.external": serve}))
+        assert_identical(alone, sim.run())
+        assert sim.controller.handshake["peer"] == load_scenario(path).controller.cls
