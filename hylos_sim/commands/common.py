@@ -60,7 +60,9 @@ def scenario_from_recording(path: Path, overrides: dict, trusted: bool = False):
     if overrides:
         data = apply_overrides(options_for_class(data, overrides), overrides, f"{path} (--set)")
     ctl = data.get("controller") if isinstance(data, dict) else None
-    check_trusted(ctl.get("class", PAPER_CLASS) if isinstance(ctl, dict) else PAPER_CLASS, str(path), trusted)
+    external = str(ctl.get("external") or ctl.get("external_address") or "") if isinstance(ctl, dict) else ""
+    check_trusted(ctl.get("class", PAPER_CLASS) if isinstance(ctl, dict) else PAPER_CLASS, str(path), trusted,
+                  external=external)  # a received command or address is run or reached only when trusted
     terrain = data.get("terrain") if isinstance(data, dict) else None
     named = terrain.get("name") if isinstance(terrain, dict) else None
     if isinstance(named, str) and Path(named).is_absolute():  # a recording inlines its terrain: a path here is planted
