@@ -30,7 +30,7 @@ import numpy as np
 from .kinematics import RobotParams
 
 TARGET_SHAPE = (4, 4)  # legs x (alpha_dot, beta_dot, gamma_dot, omega)
-SENSOR_FIELDS: set[str] = set()  # the registered sensors' names (hylos_sim.plant.sensors.register_sensor adds them)
+SENSOR_FIELDS: set[str] = set()  # the registered sensors' names (hylos_sim.plant.sensors.SENSORS adds them)
 
 
 @dataclass
@@ -56,7 +56,7 @@ class Measurement:
         currents: (4, 4) A or None: the motor currents (alpha, beta, gamma, omega per leg), as the
             amplifiers' current sensors give them (``sensors.currents.noise``), where the servos
             are DC motors (``plant.servo = "dcmotor"``); None under the other servo options.
-        readings: the registered sensors' readings by name (:func:`hylos_sim.plant.sensors.register_sensor`),
+        readings: the registered sensors' readings by name (:data:`hylos_sim.plant.sensors.SENSORS`),
             each also ``measurement.<name>``: None where the sensor is off in the scenario; a name
             no sensor registered is an AttributeError, as a misspelt field is. The height scan
             (``[sensors.heightscan]``, hylos_sim/plant/heightscan.py) gives ``measurement.heightscan``,

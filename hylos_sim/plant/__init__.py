@@ -1,6 +1,6 @@
 """The plant: the MuJoCo model of Hylos, its sensors, and the probes MuJoCo samples while it steps.
 
-Importing the package registers the sensors beyond the built-in ones (:func:`.sensors.register_sensor`),
+Importing the package registers the sensors beyond the built-in ones (:data:`.sensors.SENSORS`),
 so that a scenario's ``[sensors.<name>]`` table is known wherever the scenario is loaded.
 """
 

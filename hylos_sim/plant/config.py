@@ -102,7 +102,7 @@ class SensorsConfig(Config):
     imu: ImuConfig = dataclasses.field(default_factory=ImuConfig)
     efforts: EffortConfig = dataclasses.field(default_factory=EffortConfig)
     currents: CurrentConfig = dataclasses.field(default_factory=CurrentConfig)
-    # the registered sensors' tables ([sensors.<name>], hylos_sim.plant.sensors.register_sensor), by name
+    # the registered sensors' tables ([sensors.<name>], hylos_sim.plant.sensors.SENSORS), by name
     registered: dict[str, Any] = registered_tables()
     TABLES: ClassVar[dict[str, type]] = {}
 

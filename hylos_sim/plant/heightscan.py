@@ -30,7 +30,7 @@ import numpy as np
 from ..config import Config, field
 from ..control.ports import HeightScan
 from ..errors import ConfigError
-from .sensors import register_sensor
+from .sensors import SENSORS
 
 RAY_TIME_TOLERANCE = 1e-9  # s: a scan due at t is taken at a tick at t - this or later
 
@@ -100,12 +100,11 @@ def terrain_group(m: mujoco.MjModel) -> np.ndarray:
     return mask
 
 
-@register_sensor
+@SENSORS.register("heightscan")
 class HeightScanner:
     """Casts the scan's rays (:meth:`cast`) and hands out the reading due at a tick (:meth:`read`):
-    the registered sensor ``measurement.heightscan`` (:func:`hylos_sim.plant.sensors.register_sensor`)."""
+    the registered sensor ``measurement.heightscan`` (:data:`hylos_sim.plant.sensors.SENSORS`)."""
 
-    NAME = "heightscan"
     CONFIG = HeightScanConfig
 
     def __init__(self, m: mujoco.MjModel, cfg: HeightScanConfig, sample_dt: float, rng: np.random.Generator):

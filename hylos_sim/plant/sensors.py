@@ -17,7 +17,7 @@
 MuJoCo's sensor ``noise`` attribute does nothing since 3.1.4: noise is added here, from one
 seeded ``np.random.Generator``.
 
-A new sensor is one class registered with :func:`register_sensor`: its config (the table
+A new sensor is one class registered with ``@SENSORS.register("name")``: its config (the table
 ``[sensors.<NAME>]``), built as ``Cls(model, cfg, sample_dt, rng)`` where the scenario enables it
 (``cfg.enabled``; its noise from a generator of its own, spawned from the run's after the built-in
 ones', so that theirs stay what they were), read each tick as ``read(d, idx, measurement)`` into
@@ -35,6 +35,7 @@ import numpy as np
 
 from ..control.kinematics import GRAVITY, LEGS, euler_from_matrix
 from ..control.ports import SENSOR_FIELDS, Measurement
+from ..registry import Registry
 from .model import Indices, dc_current_scale, dc_servos_of
 from .config import SensorsConfig
 from .views import DataViews, grid_view
@@ -366,25 +367,31 @@ class ForceSensors:
         return f + self._noise * self.rng.standard_normal((len(LEGS), 3))
 
 
-SENSORS: dict[str, type] = {}  # the registered sensors by name (register_sensor), in registration order
-
-
-def register_sensor(cls: type) -> type:
-    """Register a sensor class (a class decorator): ``cls.NAME`` is its table ``[sensors.<NAME>]``
-    and its field ``measurement.<NAME>``; ``cls.CONFIG`` its config class (a :class:`Config` with
-    an ``enabled`` key); ``cls(model, cfg, sample_dt, rng)`` builds it and
+def _sensor(name: str, cls: type) -> None:
+    """A sensor's name is its table ``[sensors.<name>]`` and its field ``measurement.<name>``
+    (``cls.NAME``, set here); ``cls.CONFIG`` its config class (a :class:`Config` with an
+    ``enabled`` key); ``cls(model, cfg, sample_dt, rng)`` builds it and
     ``read(d, idx, measurement) -> value`` reads it each control tick, after the built-in sensors
     (``measurement`` holds their readings: the localisation's pose, say)."""
-    name = cls.NAME
     taken = {f.name for f in dataclasses.fields(SensorsConfig)} | {f.name for f in dataclasses.fields(Measurement)}
     if name in taken or not name.isidentifier():
         raise ValueError(f"sensor name {name!r} is taken or not an identifier")
-    if name in SENSORS and SENSORS[name] is not cls:
-        raise ValueError(f"sensor {name!r} is registered twice ({SENSORS[name].__name__}, {cls.__name__})")
-    SENSORS[name] = cls
+    if cls.__dict__.get("NAME", name) != name:
+        raise ValueError(f"sensor {name!r}: {cls.__name__}.NAME is {cls.NAME!r}")
+    if not isinstance(getattr(cls, "CONFIG", None), type):
+        raise ValueError(f"sensor {name!r}: {cls.__name__} has no CONFIG class")
+    cls.NAME = name
     SensorsConfig.TABLES[name] = cls.CONFIG
     SENSOR_FIELDS.add(name)
-    return cls
+
+
+# the registered sensors by name, in registration order: ``@SENSORS.register("name")`` on the class
+SENSORS: Registry[type] = Registry("sensor", _sensor)
+
+
+def register_sensor(cls: type) -> type:
+    """``SENSORS.register(cls.NAME)(cls)``: the decorator of earlier versions, by the class's ``NAME``."""
+    return SENSORS.register(cls.NAME, cls)
 
 
 class SensorSuite:

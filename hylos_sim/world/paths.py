@@ -16,10 +16,15 @@ import numpy as np
 
 from ..config import Config, field, load_config
 from ..errors import ConfigError
+from ..registry import Registry
 
 SAMPLE_DT = 0.01  # s: resolution of the timed reference
 MAX_PATH_LENGTH = 5000.0  # m: longer than any terrain allows (1000 m a side)
 MAX_PATH_TIME = 40000.0  # s: the reference's length in time (run.duration is at most 36000 s)
+
+
+# every path kind, by ``path.kind``: ``@PATH_KINDS.register("name")`` on its config class
+PATH_KINDS: Registry[type["PathBase"]] = Registry("path kind")
 
 
 class PathTooLong(ValueError):
@@ -48,6 +53,7 @@ class PathBase(Config):
     turn_rate_deg: float = field(20.0, unit="deg/s", doc="heading rate on turns on the spot", gt=0.0, le=360.0)
 
 
+@PATH_KINDS.register("line")
 @dataclass
 class LinePath(PathBase):
     """A straight line of ``length`` m from the start, ``heading_deg`` off the start yaw; theta_d
@@ -57,6 +63,7 @@ class LinePath(PathBase):
     heading_deg: float = field(0.0, unit="deg", doc="direction relative to the start yaw")
 
 
+@PATH_KINDS.register("arc")
 @dataclass
 class ArcPath(PathBase):
     """A circular arc tangent to the start heading: ``radius`` m, ``angle_deg`` swept (positive
@@ -80,6 +87,7 @@ def _check_points(points: list, width: int, form: str, source, prefix: str) -> N
             raise ConfigError(source, f"{prefix}.points[{i}]", f"must be {form} (got {p})")
 
 
+@PATH_KINDS.register("spline")
 @dataclass
 class SplinePath(PathBase):
     """A cubic spline from the start through ``points`` (world [x, y], m), parametrised by chord
@@ -92,6 +100,7 @@ class SplinePath(PathBase):
         _check_points(self.points, 2, "[x, y]", source, prefix)
 
 
+@PATH_KINDS.register("waypoints")
 @dataclass
 class WaypointsPath(PathBase):
     """Straight legs between world poses ``points`` ([x, y, yaw_deg]), each pose's heading its own
@@ -105,16 +114,14 @@ class WaypointsPath(PathBase):
         _check_points(self.points, 3, "[x, y, yaw_deg]", source, prefix)
 
 
-KINDS = {"line": LinePath, "arc": ArcPath, "spline": SplinePath, "waypoints": WaypointsPath}
+KINDS = PATH_KINDS  # the name earlier versions read
 
 
 def load_path_config(data: dict, source: str, prefix: str = "path") -> PathBase:
     """The path config of a ``[path]`` table, of the class its ``kind`` names (a ConfigError naming
     ``<prefix>.kind`` for an unknown kind)."""
-    kind = data.get("kind", "line")
-    if kind not in KINDS:
-        raise ConfigError(source, f"{prefix}.kind", f"must be one of {', '.join(map(repr, KINDS))} (got {kind!r})")
-    return load_config(KINDS[kind], data, source, prefix)
+    cls = PATH_KINDS.lookup(data.get("kind", "line"), source, f"{prefix}.kind")
+    return load_config(cls, data, source, prefix)
 
 
 class ReferencePath:

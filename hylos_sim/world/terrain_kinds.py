@@ -20,10 +20,24 @@ import numpy as np
 
 from ..config import Config, field, load_config
 from ..errors import ConfigError
+from ..registry import Registry
 
 MAX_CELLS = 4_000_000  # heightfield cells: beyond this MuJoCo's collision gets slow and memory grows
 
-KINDS: dict[str, type["TerrainBase"]] = {}  # every terrain kind, by ``kind``: filled as the classes are defined
+
+
+def _terrain_kind(name: str, cls: type) -> None:
+    """A terrain kind is a :class:`TerrainBase` subclass; its ``KIND`` is the name it is registered by."""
+    if not (isinstance(cls, type) and issubclass(cls, TerrainBase)):
+        raise TypeError(f"terrain kind {name!r} must be a TerrainBase subclass (got {cls!r})")
+    if cls.__dict__.get("KIND", name) != name:
+        raise ValueError(f"terrain kind {name!r}: {cls.__name__}.KIND is {cls.KIND!r}")
+    cls.KIND = name
+
+
+# every terrain kind, by ``terrain.kind``: ``@TERRAIN_KINDS.register("name")`` on its class
+TERRAIN_KINDS: Registry[type["TerrainBase"]] = Registry("terrain kind", _terrain_kind)
+KINDS = TERRAIN_KINDS  # the name earlier versions read
 
 
 @dataclass
@@ -39,17 +53,8 @@ class TerrainBase(Config):
     cell: float = field(0.05, unit="m", doc="heightfield cell size", gt=0.0, le=5.0)
     seed: int = field(0, doc="seed of the surface (random kinds)", ge=0)
 
-    KIND: ClassVar[str] = ""  # a kind's name: a subclass that sets it is registered in KINDS
+    KIND: ClassVar[str] = ""  # a kind's name, set by registering it in TERRAIN_KINDS
     FROM_FILE: ClassVar[bool] = False  # its heights come from a file (read for a placement check)
-
-    def __init_subclass__(cls, **kwargs):
-        """A terrain kind is one class: the keys it adds (dataclass fields), ``KIND`` and
-        :meth:`heights`; defining it registers it (``terrain.kind = KIND``)."""
-        super().__init_subclass__(**kwargs)
-        if cls.__dict__.get("KIND"):
-            if cls.KIND in KINDS:
-                raise TypeError(f"terrain kind {cls.KIND!r} is defined twice ({KINDS[cls.KIND].__name__}, {cls.__name__})")
-            KINDS[cls.KIND] = cls
 
     @property
     def label(self) -> str:
@@ -77,23 +82,21 @@ class TerrainBase(Config):
                 raise ConfigError(source, f"{prefix}.size", f"must span at least two cells of {self.cell} m")
 
 
+@TERRAIN_KINDS.register("flat")
 @dataclass
 class FlatTerrain(TerrainBase):
     """Level ground at height 0."""
-
-    KIND: ClassVar[str] = "flat"
 
     def heights(self, X: np.ndarray, Y: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Zero everywhere."""
         return np.zeros_like(X)
 
 
+@TERRAIN_KINDS.register("slope")
 @dataclass
 class SlopeTerrain(TerrainBase):
     """One plane through the origin, tilted by ``pitch_deg`` and ``roll_deg`` (the ground attitude
     in the paper's convention, R = Rz Ry Rx: see the module docstring)."""
-
-    KIND: ClassVar[str] = "slope"
 
     pitch_deg: float = field(0.0, unit="deg", doc="ground pitch (positive: falls along +x)", ge=-60.0, le=60.0)
     roll_deg: float = field(0.0, unit="deg", doc="ground roll (positive: rises along +y)", ge=-60.0, le=60.0)
@@ -113,11 +116,10 @@ class RampSegment(Config):
     roll_deg: float = field(0.0, unit="deg", doc="ground roll on the ramp (positive: rises along +y)", ge=-40.0, le=40.0)
 
 
+@TERRAIN_KINDS.register("ramps")
 @dataclass
 class RampsTerrain(TerrainBase):
     """The paper's experimental course: planar ramps along x, joined by smooth transitions."""
-
-    KIND: ClassVar[str] = "ramps"
 
     start_x: float | None = field(None, unit="m", doc="x where the first segment starts (default: -Lx/2)")
     transition: float = field(0.6, unit="m", doc="length of the cosine blend between segments", ge=0.0)
@@ -139,11 +141,10 @@ class RampsTerrain(TerrainBase):
         return z0[None, :] + gy[None, :] * Y
 
 
+@TERRAIN_KINDS.register("irregular")
 @dataclass
 class IrregularTerrain(TerrainBase):
     """Seeded smooth noise: a sum of random plane waves (independent of the cell size)."""
-
-    KIND: ClassVar[str] = "irregular"
 
     RANDOM: ClassVar[bool] = True  # its surface is drawn from terrain.seed (a check varies it per seed)
     amplitude: float = field(0.05, unit="m", doc="typical peak height (RMS = amplitude / 2)", ge=0.0, le=5.0)
@@ -165,12 +166,11 @@ class IrregularTerrain(TerrainBase):
         return z
 
 
+@TERRAIN_KINDS.register("steps")
 @dataclass
 class StepsTerrain(TerrainBase):
     """A staircase along +x: ``count`` steps of ``step_height``, each ``step_length`` long, the
     first rising at ``start_x``; level before it and after the last."""
-
-    KIND: ClassVar[str] = "steps"
 
     step_height: float = field(0.03, unit="m", doc="rise of each step (negative: steps down)", ge=-1.0, le=1.0)
     step_length: float = field(0.5, unit="m", doc="length of each step's tread along x", gt=0.0)
@@ -183,12 +183,11 @@ class StepsTerrain(TerrainBase):
         return self.step_height * np.clip(k, 0, self.count)
 
 
+@TERRAIN_KINDS.register("obstacles")
 @dataclass
 class ObstaclesTerrain(TerrainBase):
     """Flat ground with ``count`` square blocks at seeded random places, sides and heights drawn
     uniformly in ``width`` and ``height``, none within ``clear_radius`` of the origin."""
-
-    KIND: ClassVar[str] = "obstacles"
 
     RANDOM: ClassVar[bool] = True  # its blocks are drawn from terrain.seed
     count: int = field(20, doc="number of blocks (fewer when 20 draws a block find no room for them all)", ge=0, le=10000)
@@ -224,11 +223,10 @@ class ObstaclesTerrain(TerrainBase):
         return z
 
 
+@TERRAIN_KINDS.register("heightmap")
 @dataclass
 class HeightmapTerrain(TerrainBase):
     """Heights from a file: .npy (metres) or 16-bit PNG (0..65535 mapped to 0..height_scale m)."""
-
-    KIND: ClassVar[str] = "heightmap"
     FROM_FILE: ClassVar[bool] = True
 
     file: str = field("", doc=".npy or 16-bit .png, row 0 at the lowest y, columns along x")
@@ -256,10 +254,8 @@ def grid(size, cell) -> tuple[np.ndarray, np.ndarray]:
 def load_terrain_config(data: dict, source: str, prefix: str = "terrain") -> TerrainBase:
     """The terrain config of a ``[terrain]`` table, of the class its ``kind`` names (a ConfigError
     naming ``<prefix>.kind`` for an unknown kind)."""
-    kind = data.get("kind", "flat")
-    if kind not in KINDS:
-        raise ConfigError(source, f"{prefix}.kind", f"must be one of {', '.join(map(repr, KINDS))} (got {kind!r})")
-    return load_config(KINDS[kind], data, source, prefix)
+    cls = TERRAIN_KINDS.lookup(data.get("kind", "flat"), source, f"{prefix}.kind")
+    return load_config(cls, data, source, prefix)
 
 
 # --- generators ---------------------------------------------------------------------------
