@@ -19,7 +19,7 @@ import pytest
 from hylos_sim.config import ConfigError
 from hylos_sim.plant.config import PlantConfig
 from hylos_sim.plant.model import SERVOS_TOML, build_model, joint_inertia, joint_names, robot_params
-from hylos_sim.sim.metrics import electrical_power, winding_temperature
+from hylos_sim.plant.dcmotor import electrical_power, winding_temperature
 
 with open(SERVOS_TOML, "rb") as _f:
     FIG = tomllib.load(_f)

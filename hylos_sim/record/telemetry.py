@@ -44,7 +44,8 @@ import rerun as rr
 
 from ..control.kinematics import LEGS, JOINTS
 from ..plant.model import dc_current_scale
-from ..sim.metrics import WindingHeat, _dc_constants, margins_at, time_ns, traces
+from ..plant.dcmotor import WindingHeat, dc_constants
+from ..sim.metrics import margins_at, time_ns, traces
 from ..control.trajectory import wrap_angle
 
 LEG_COLORS = [[230, 90, 40], [40, 140, 230], [240, 180, 30], [120, 190, 70]]
@@ -100,7 +101,7 @@ class Telemetry:
         self._amps = dc_current_scale(m)  # (16,) A per N m, or None
         if self._amps is not None:
             self._heat = WindingHeat(m, 1.0 / run.sample_rate)
-            self._dc_ids, self._heat_K = _dc_constants(m)[:2]  # actuator ids (the currents' columns) and the
+            self._dc_ids, self._heat_K = dc_constants(m)[:2]  # actuator ids (the currents' columns) and the
             # output's motor constant: the heat model's current is force / K
             self._heat_done = 0  # samples integrated so far
         self._truth_sent = 0
