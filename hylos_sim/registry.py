@@ -45,7 +45,7 @@ class Registry(Mapping[str, T], Generic[T]):
         if name in self._entries:
             if self._entries[name] is obj:
                 return obj
-            raise ValueError(f"{self.what} {name!r} is registered twice ({_label(self._entries[name])}, {_label(obj)})")
+            raise ValueError(f"{self.what} {name!r} is registered twice{_labels(self._entries[name], obj)}")
         if self._on_register is not None:
             self._on_register(name, obj)
         self._entries[name] = obj
@@ -81,5 +81,7 @@ class Registry(Mapping[str, T], Generic[T]):
         return f"Registry({self.what!r}: {', '.join(self._entries)})"
 
 
-def _label(obj: Any) -> str:
-    return getattr(obj, "__qualname__", None) or getattr(obj, "__name__", None) or repr(obj)
+def _labels(first: Any, second: Any) -> str:
+    """`` (First, Second)``: the two classes or functions given one name; nothing for other objects."""
+    names = [getattr(x, "__qualname__", None) for x in (first, second)]
+    return f" ({names[0]}, {names[1]})" if all(isinstance(n, str) for n in names) else ""

@@ -20,7 +20,7 @@ from ..errors import HylosError
 from ..files import pyplot, write_bytes
 from ..signals import interrupt_since
 from ..sim.config import BoundsConfig
-from ..sim.metrics import METRICS, SOURCES, time_ns
+from ..sim.metrics import METRICS, SOURCES, after_ns
 
 
 
@@ -212,7 +212,6 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
         settle = float(rec.scenario.get("bounds", {}).get("settle_time", BoundsConfig().settle_time))
     except (TypeError, ValueError, AttributeError):
         raise RecordingError(rec.path, "its /meta/scenario has a malformed bounds.settle_time") from None
-    settle_ns = int(time_ns(settle))
     ended_early = rec.run_end.get("status", "complete") != "complete" or rec.cut_short() is not None
 
     def series(entity):
@@ -227,7 +226,8 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
     after = {}  # each source's values after the settle time (as runs decide it: whole nanoseconds)
     for name in {METRICS[k].source for k in names}:
         t, v = series(SOURCES[name])
-        after[name] = np.abs(v[t >= settle_ns]) if v.ndim == 1 else v[t >= settle_ns]
+        keep = after_ns(t, settle)
+        after[name] = np.abs(v[keep]) if v.ndim == 1 else v[keep]
     return {k: METRICS[k].reduce(after[METRICS[k].source]) for k in names}
 
 

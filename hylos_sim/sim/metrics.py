@@ -1,6 +1,9 @@
 """Metrics of a run, from ground truth (never from what the controller measured).
 
-A run is read from its :class:`.runlog.RunLog`. Errors count from ``bounds.settle_time`` on. The
+A run is read from its :class:`.runlog.RunLog`. Errors count from ``bounds.settle_time`` on; a
+metric over the samples from then on is NaN when there is none. The metrics themselves are the
+registered terms of :mod:`.metric_terms` (:data:`METRICS`, filled when :mod:`hylos_sim.sim` is
+imported). The
 desired attitude is level (phi = psi = 0, paper Sec. IV), so the pitch and roll errors are the
 true pitch and roll. The ground slope is the plane through the ground under the four wheels, as
 the paper's Fig. 8-9 draw it.
@@ -18,6 +21,7 @@ import numpy as np
 from ..control.kinematics import GRAVITY, ground_angles
 from ..control.posture import force_angle_margins
 from ..control.trajectory import wrap_angle
+from ..registry import Registry
 
 
 if TYPE_CHECKING:
@@ -43,6 +47,7 @@ class Metric:
     the bounds and the gates all read.
 
     Attributes:
+        name: the name it is registered by (:data:`METRICS`), reported and bounded by.
         unit, doc: its unit and a one-line description.
         better: "lower" or "higher" is better (for baselines and gates); None: a property of the
             course, not of the controller (baselines report it but never call it a change).
@@ -54,6 +59,7 @@ class Metric:
             recording's series of the same name, with the same formula.
     """
 
+    name: str
     unit: str
     doc: str
     better: str | None
@@ -63,23 +69,19 @@ class Metric:
     reduce: Callable[[np.ndarray], float] | None = None
 
 
-METRICS: dict[str, Metric] = {}  # every metric by name, in the order runs report them
-
-
-def _add(name: str, entry: Metric) -> None:
-    if name in METRICS:
-        raise ValueError(f"metric {name!r} is registered twice")
-    METRICS[name] = entry
+# every metric by name, in the order runs report them (the terms of hylos_sim.sim.metric_terms)
+METRICS: Registry[Metric] = Registry("metric")
 
 
 def metric(name: str, unit: str, doc: str, better: str | None, per_tick: bool = False):
-    """Register ``fn(inputs) -> value`` or ``-> (value, Series)`` as the metric ``name``."""
+    """A decorator: register ``fn(inputs) -> value`` or ``-> (value, Series)`` as the metric
+    ``name`` (``METRICS.register(name, Metric(...))``); returns ``fn``."""
     def deco(fn):
         def compute(c):
             out = fn(c)
             return out if isinstance(out, tuple) else (out, None)
 
-        _add(name, Metric(unit, doc, better, per_tick, compute))
+        METRICS.register(name, Metric(name, unit, doc, better, per_tick, compute))
         return fn
     return deco
 
@@ -93,7 +95,7 @@ def series_metric(name: str, unit: str, doc: str, better: str | None, source: st
         v = c.source(source)
         return reduce(v), Series(c.ta, v if v.ndim == 1 else _per_sample_max(v))
 
-    _add(name, Metric(unit, doc, better, reduce in (max_or_nan, finite_max), compute, source, reduce))
+    METRICS.register(name, Metric(name, unit, doc, better, reduce in (max_or_nan, finite_max), compute, source, reduce))
 
 
 def _per_sample_max(v: np.ndarray) -> np.ndarray:
@@ -143,14 +145,28 @@ def ground_slope(terrain, wheel_pos: np.ndarray, yaw: np.ndarray) -> tuple[np.nd
     return ground_angles(normal, yaw)
 
 
+NS_MAX = 2.0**63 - 1024  # the largest float below 2**63: int64 nanoseconds, some 292 years
+
+
 def time_ns(t) -> np.ndarray:
-    """Times as whole nanoseconds: the one rounding that metrics and recordings share."""
-    return np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+    """Times as whole nanoseconds: the one rounding that metrics and recordings share. A time
+    beyond int64's nanoseconds (a settle time of 1e12 s, or infinity) is held at the end of its
+    range rather than wrapped round to a negative number (which selected every sample)."""
+    return np.clip(np.round(np.asarray(t, dtype=float) * 1e9), -NS_MAX, NS_MAX).astype(np.int64)
 
 
 def after_settle(t, settle_time: float) -> np.ndarray:
     """Samples from the settle time on, decided on whole nanoseconds (as recordings store time)."""
-    return time_ns(t) >= time_ns(settle_time)
+    return after_ns(time_ns(t), settle_time)
+
+
+def after_ns(t_ns: np.ndarray, settle_time: float) -> np.ndarray:
+    """Samples at whole-nanosecond times ``t_ns`` from the settle time (s) on: a settle time past
+    any time a sample can have (or NaN) selects none."""
+    t_ns = np.asarray(t_ns)
+    if not float(settle_time) <= NS_MAX / 1e9:
+        return np.zeros(t_ns.shape, dtype=bool)
+    return t_ns >= time_ns(settle_time)
 
 
 def true_height(terrain, xmat: np.ndarray, pos: np.ndarray, wheel_pos: np.ndarray) -> np.ndarray:
@@ -242,6 +258,11 @@ def rms_or_nan(a) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
 
 
+def time_or_nan(flags, dt: float) -> float:
+    """Time (s) the per-sample ``flags`` are true, samples ``dt`` apart; NaN when there is no sample."""
+    return float(np.sum(flags) * dt) if len(flags) else float("nan")
+
+
 
 class RunInputs:
     """What a run's metrics read, each computed once (cached): the ground-truth traces, the samples
@@ -316,116 +337,9 @@ class RunInputs:
         return inclinometer_error(self.run)
 
 
-def _register() -> None:
-    """The metrics, in the order runs report them."""
-    for angle in ("pitch", "roll"):
-        src = f"{angle}_error_deg"
-        series_metric(f"{angle}_error_max_deg", "deg", f"largest |{angle} error| after the settle time", "lower", src, max_or_nan)
-        series_metric(f"{angle}_error_rms_deg", "deg", f"RMS {angle} error after the settle time", "lower", src, rms_or_nan)
-    for angle in ("pitch", "roll"):
-        series_metric(f"{angle}_error_p99_deg", "deg", f"99th percentile over time of |{angle} error| after the settle "
-                      "time (less chaotic than the peak)", "lower", f"{angle}_error_deg", p99_or_nan)
-    metric("ground_pitch_max_deg", "deg", "steepest ground pitch under the robot", None)(lambda c: max_or_nan(c.ground[0]))
-    metric("ground_roll_max_deg", "deg", "steepest ground roll under the robot", None)(lambda c: max_or_nan(c.ground[1]))
-
-    @metric("tilt_ratio", "", "largest platform tilt over steepest ground incline (0 on flat ground)", "lower")
-    def _tilt(c):
-        steepest = max(c.value("ground_pitch_max_deg"), c.value("ground_roll_max_deg"))
-        tilt = max(c.value("pitch_error_max_deg"), c.value("roll_error_max_deg"))
-        return tilt / steepest if steepest > 0.5 else (0.0 if np.isfinite(steepest) else float("nan"))
-
-    series_metric("cross_track_max_m", "m", "largest distance from the reference path", "lower", "cross_track_m", max_or_nan)
-    series_metric("cross_track_rms_m", "m", "RMS distance from the reference path", "lower", "cross_track_m", rms_or_nan)
-    metric("tracking_error_max_m", "m", "largest horizontal distance from where the reference is at that time (after the "
-           "settle time)", "lower", per_tick=True)(lambda c: (max_or_nan(c.tracking), Series(c.ta, c.tracking)))
-    metric("tracking_error_rms_m", "m", "RMS horizontal distance from where the reference is at that time (after the "
-           "settle time)", "lower")(lambda c: (rms_or_nan(c.tracking), Series(c.ta, c.tracking)))
-    series_metric("heading_error_max_deg", "deg", "largest |theta_d - theta|", "lower", "heading_error_deg", max_or_nan)
-
-    @metric("final_distance_m", "m", "distance from the path's end at the end of the run", "lower")
-    def _final(c):
-        return float(np.hypot(c.tr["x"][-1] - c.run.path.x[-1], c.tr["y"][-1] - c.run.path.y[-1]))
-
-    metric("distance_m", "m", "horizontal distance travelled", None)(
-        lambda c: float(np.sum(np.hypot(np.diff(c.tr["x"]), np.diff(c.tr["y"])))))
-    metric("progress_ratio", "", "path length reached by the robot (its nearest point on the path) over the path length "
-           "the reference reached, at the end; NaN when the reference moved less than 5 cm", "higher")(
-        lambda c: progress_ratio(c.run.path, float(c.t[-1]), float(c.tr["x"][-1]), float(c.tr["y"][-1])))
-    series_metric("slip_max_mps", "m/s", "largest speed of a wheel's material point at its contact", "lower", "slip_mps", finite_max)
-    series_metric("slip_rms_mps", "m/s", "RMS contact slip speed", "lower", "slip_mps", finite_rms)
-    metric("normal_force_min_n", "N", "smallest wheel normal force", "higher", per_tick=True)(
-        lambda c: (float(np.min(c.fn)) if len(c.fn) else float("nan"),
-                   Series(c.ta, c.fn.min(axis=1) if len(c.fn) else np.zeros(0))))
-
-    @metric("airborne_time_s", "s", "time with at least one wheel unloaded (normal force 0: includes sub-millimetre "
-            "contact chatter; see lift_time_s)", "lower")
-    def _airborne(c):
-        off = np.any(c.fn <= 0.0, axis=1)
-        return float(np.sum(off) * c.dt), Series(c.ta, np.cumsum(off) * c.dt)
-
-    @metric("lift_time_s", "s", "time with at least one wheel more than 1 mm above the ground (sphere centre to terrain "
-            "surface, minus the radius)", "lower")
-    def _lift_time(c):
-        lifted = np.any(c.gap > LIFT_M, axis=1)
-        return float(np.sum(lifted) * c.dt), Series(c.ta, np.cumsum(lifted) * c.dt)
-
-    @metric("lift_max_mm", "mm", "largest gap between a wheel and the ground; 0 while every wheel touches (a contact's "
-            "sub-millimetre penetration counts as 0, not as a negative gap)", "lower", per_tick=True)
-    def _lift_max(c):
-        lift_mm = np.maximum(c.gap.max(axis=1), 0.0) * 1e3 if len(c.gap) else np.zeros(0)  # touching: 0, not its penetration
-        return max_or_nan(lift_mm), Series(c.ta, lift_mm)
-
-    @metric("load_imbalance_rms", "", "RMS diagonal load imbalance (F_fl + F_rr - F_fr - F_rl) / sum F, normal forces", "lower")
-    def _imbalance(c):
-        fn = c.fn
-        total = fn.sum(axis=1)
-        imb = np.divide(fn[:, 0] + fn[:, 3] - fn[:, 1] - fn[:, 2], total, out=np.zeros_like(total), where=total > 0)
-        return rms_or_nan(imb), Series(c.ta, np.abs(imb))
-
-    @metric("normal_force_p5_ratio", "", "min over wheels of (5th percentile of its normal force) / (its mean normal force)", "higher")
-    def _p5(c):
-        fn = c.fn
-        mean_fn = fn.mean(axis=0) if len(fn) else np.zeros(4)
-        return float(np.min(np.percentile(fn, 5, axis=0) / mean_fn)) if len(fn) and np.all(mean_fn > 0) else float("nan")
-
-    for group in JOINT_GROUPS:
-        def _sat(c, group=group):
-            sat = c.saturation[group]
-            return (float(np.mean(sat)) if len(sat) else float("nan"),
-                    Series(c.ta, np.cumsum(sat) / np.maximum(np.arange(1, len(sat) + 1), 1)))
-        what = "steering" if group == "steer" else group
-        metric(f"{group}_saturation_frac", "", f"fraction of samples with a {what} actuator at |force| >= 99 % of its "
-               "torque limit", "lower")(_sat)
-
-    @metric("stability_margin_min", "N m", "smallest force-angle stability margin", "higher", per_tick=True)
-    def _margin(c):
-        margin_t, margin = stability_margins(c.run, c.after)
-        return float(np.min(margin)) if len(margin) else float("nan"), Series(margin_t, margin)
-
-    metric("energy_j", "J", "actuator energy, integral of sum |force x speed|", "lower")(
-        lambda c: float(np.sum(c.log.power()) * c.dt))
-    metric("energy_per_m_jpm", "J/m", "energy_j over distance_m", "lower")(
-        lambda c: c.value("energy_j") / c.value("distance_m") if c.value("distance_m") > 0.01 else float("nan"))
-    metric("inclinometer_error_max_deg", "deg", "largest |roll or pitch read by the inclinometer - true| at the ticks "
-           "after the settle time", "lower")(lambda c: c.inclinometer[0])
-    metric("inclinometer_error_rms_deg", "deg", "RMS of the inclinometer's roll and pitch errors at the ticks after the "
-           "settle time", "lower")(lambda c: c.inclinometer[1])
-    metric("sim_time_s", "s", "simulated time reached", "higher")(lambda c: float(c.run.time))
-    # the DC motor servos (plant.servo = "dcmotor"; NaN under the other servo options): motor currents
-    # behind the gears, the winding's temperature, the amplifiers' current limit, the battery's energy
-    dc = [(f"{g}_current_max_a", "A", f"largest |motor current| of a {g} servo after the settle time") for g in JOINT_GROUPS]
-    dc += [(f"{g}_current_rms_a", "A", f"RMS motor current of the {g} servos after the settle time") for g in JOINT_GROUPS]
-    dc += [("winding_temp_max_c", "degC", "hottest winding of the run, from the delivered currents"),
-           ("current_limit_time_s", "s", "time with at least one servo at its current limit, after the settle time"),
-           ("electrical_energy_j", "J", "electrical energy drawn by the motors, integral of sum max(V i, 0) over the run")]
-    for name, unit, doc in dc:
-        metric(name, unit, f"{doc} (DC motor servos; NaN otherwise)", "lower")(lambda c, name=name: c.dc[name])
-
-
-_register()
 NO_DC_MOTOR = float("nan")  # one object: two runs' metrics dicts compare equal (== takes identical NaNs as equal)
-DC_METRICS = tuple(n for n in METRICS if n.endswith(("_current_max_a", "_current_rms_a"))) + (
-    "winding_temp_max_c", "current_limit_time_s", "electrical_energy_j")
+DC_METRICS = (tuple(f"{g}_current_max_a" for g in JOINT_GROUPS) + tuple(f"{g}_current_rms_a" for g in JOINT_GROUPS)
+              + ("winding_temp_max_c", "current_limit_time_s", "electrical_energy_j"))
 
 
 def compute_series(run: "RunLog") -> tuple[dict[str, float], dict[str, Series]]:
@@ -447,57 +361,20 @@ def compute_series(run: "RunLog") -> tuple[dict[str, float], dict[str, Series]]:
     return m, s
 
 
-class WindingHeat:
-    """The DC motors' winding temperatures, integrated sample by sample across calls (a recording
-    logs a run in pieces): :meth:`step` takes the currents of the next samples and returns their
-    temperatures. The model of :func:`winding_temperature`."""
-
-    def __init__(self, model, dt: float):
-        from ..plant.model import joint_names
-
-        ids = [model.actuator(n).id for n in joint_names()]
-        dyn, gain = model.actuator_dynprm[ids], model.actuator_gainprm[ids]
-        self.rth, cap, self.ta = dyn[:, 2], dyn[:, 3], dyn[:, 4]
-        self.r0, self.alpha, self.tref = gain[:, 0], gain[:, 2], gain[:, 3]
-        self.decay = np.exp(-dt / (self.rth * cap))
-        self.rise = np.zeros(len(ids))  # K above ambient, before the next sample
-
-    def step(self, current: np.ndarray) -> np.ndarray:
-        """Temperatures (degC), (n, 16), at the samples of ``current`` (A at the gear output)."""
-        out = np.empty_like(current)
-        rise, decay, rth, r0, alpha, ta, tref = self.rise, self.decay, self.rth, self.r0, self.alpha, self.ta, self.tref
-        for k in range(len(current)):
-            out[k] = rise
-            power = r0 * (1.0 + alpha * (rise + ta - tref)) * current[k] ** 2
-            rise = rise * decay + power * rth * (1.0 - decay)
-        self.rise = rise
-        return out + ta
-
-
-def winding_temperature(model, current: np.ndarray, dt: float) -> np.ndarray:
-    """Winding temperatures (degC), (n, 16), of the DC motors of ``model`` driven by ``current``
-    (A at the gear output, force / K: the current the amplifier delivers), sampled every ``dt``:
-    MuJoCo's thermal model (dT/dt = (R(T) i^2 - T / R_th) / C, T above ambient, R(T) = R (1 +
-    alpha (T + T_a - T_ref))) with its figures read from the compiled model, integrated exactly over
-    each sample with the power held. MuJoCo's own state heats by the current the controller
-    commands, which exceeds the delivered one while ``forcerange`` clamps the torque
-    (docs/plant.md, "MuJoCo's DC motor, as found"); this follows the delivered one."""
-    return WindingHeat(model, dt).step(current)
-
-
 def dc_motor_metrics(run: "RunLog", after: np.ndarray) -> dict[str, float]:
     """The DC motor servos' metrics (:data:`DC_METRICS`); NaN when the servos are other ones.
 
     Currents are the motors' (behind the gear: torque / (eta K)); the terminal voltage is the
     copper's drop plus the back-EMF, V = i R(T) + kM omega_motor; energy drawn counts what each
     motor takes from the supply (V i > 0), not what braking gives back."""
+    from ..plant.dcmotor import dc_constants, electrical_power, winding_temperature
     from ..plant.model import dc_servos_of, joint_names
 
     if dc_servos_of(run.model) is None:
         return {name: NO_DC_MOTOR for name in DC_METRICS}
     log, model = run.truth, run.model
     dt = 1.0 / run.scenario.run.sample_rate
-    ids, K, eta = _dc_constants(model)
+    ids, K, eta = dc_constants(model)
     force = log.act_force[: log.n]
     speed = log.qvel[: log.n][:, log.act_dof]
     i_out = force / K  # the current seen at the gear output: eta x the motor's
@@ -513,30 +390,9 @@ def dc_motor_metrics(run: "RunLog", after: np.ndarray) -> dict[str, float]:
         m[f"{group}_current_rms_a"] = rms_or_nan(ia[:, cols].ravel())
     m["winding_temp_max_c"] = float(temp.max()) if len(temp) else float("nan")
     limit = np.abs(model.actuator_forcerange[ids]).max(axis=1)
-    m["current_limit_time_s"] = float(np.sum((np.abs(force[after]) >= AT_LIMIT * limit).any(axis=1)) * dt)
+    m["current_limit_time_s"] = time_or_nan((np.abs(force[after]) >= AT_LIMIT * limit).any(axis=1), dt)
     m["electrical_energy_j"] = float(np.sum(np.maximum(power, 0.0)) * dt)
     return m
-
-
-def _dc_constants(model) -> tuple[list[int], np.ndarray, np.ndarray]:
-    """The DC motor servos' actuator ids, output-side motor constants K and gear efficiencies, in
-    actuator order (:func:`hylos_sim.plant.model.joint_names`)."""
-    from ..plant.model import dc_servos_of, joint_names
-
-    servos = dc_servos_of(model)
-    ids = [model.actuator(n).id for n in joint_names()]
-    return ids, np.array([s.K for s in servos]), np.array([s.efficiency for s in servos])
-
-
-def electrical_power(model, force: np.ndarray, speed: np.ndarray, temp: np.ndarray) -> np.ndarray:
-    """W each DC motor takes from its supply, (n, 16): V i with the motor's current i = force /
-    (eta K) and its terminal voltage V = i R(T) + kM omega_motor, written at the gear output as
-    V = (force / K) (R / eta)(T) + K omega (:class:`hylos_sim.plant.model.DcServo`)."""
-    ids, K, eta = _dc_constants(model)
-    gain = model.actuator_gainprm[ids]
-    r_out = gain[:, 0] * (1.0 + gain[:, 2] * (temp - gain[:, 3]))  # temp in degC
-    volts = force / K * r_out + K * speed
-    return volts * force / (eta * K)
 
 
 def inclinometer_error(run: "RunLog") -> tuple[float, float]:
