@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from .config import apply_overrides, check_plain, field, load_config, read_toml, to_dict
-from .control.loading import (PAPER_CLASS, PAPER_KEYS, ControllerConfig, load_controller_class, migrate_paper_keys,
-                              of_paper_family, short_form_key)
+from .control.loading import (PAPER_CLASS, PAPER_KEYS, ControllerConfig, controller_name, load_controller_class,
+                              migrate_paper_keys, of_paper_family, short_form_key)
 from .control.paper import check_paper_sensors
 from .data import SCENARIO_DIR, TERRAIN_DIR  # noqa: F401 (SCENARIO_DIR: the scenarios' folder, for callers)
 from .errors import ConfigError
@@ -308,7 +308,7 @@ def _with_bases(data: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
     ctl, theirs = data.get("controller"), under.get("controller")
     if isinstance(ctl, dict) and "class" in ctl and isinstance(theirs, dict):
         drop = {"search_path"} if "search_path" not in ctl else set()
-        if ctl["class"] != theirs.get("class", PAPER_CLASS):  # another controller: the base's options are not its
+        if controller_name(ctl["class"]) != controller_name(theirs.get("class", PAPER_CLASS)):  # another controller: the base's options are not its
             drop |= {"options", *PAPER_KEYS}
         under["controller"] = {k: v for k, v in theirs.items() if k not in drop}
     return _merge(under, data)
@@ -319,7 +319,7 @@ def _read_file(path: Path) -> dict:
     ``[controller.options]`` of the one file is refused (with bases and ``--set`` the last wins)."""
     data = read_toml(path)
     ctl = data.get("controller") if isinstance(data, dict) else None
-    if isinstance(ctl, dict) and ctl.get("class", PAPER_CLASS) == PAPER_CLASS:
+    if isinstance(ctl, dict) and controller_name(ctl.get("class", PAPER_CLASS)) == PAPER_CLASS:
         migrate_paper_keys(data["controller"], str(path))  # for its check only: the keys stay as written
     return data
 
@@ -340,7 +340,7 @@ def options_for_class(data: dict, overrides: dict[str, Any]) -> dict:
     controller's (as a base's are dropped, :func:`_with_bases`); the overrides' own options apply."""
     cls = overrides.get("controller.class")
     ctl = data.get("controller") if isinstance(data, dict) else None
-    if cls is None or not isinstance(ctl, dict) or cls == ctl.get("class", PAPER_CLASS):
+    if cls is None or not isinstance(ctl, dict) or controller_name(cls) == controller_name(ctl.get("class", PAPER_CLASS)):
         return data
     return {**data, "controller": {k: v for k, v in ctl.items() if k not in PAPER_KEYS and k != "options"}}
 

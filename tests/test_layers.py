@@ -166,7 +166,7 @@ def test_no_import_cycle():
 
 
 def test_control_imports_only_the_control_layer_and_plain_helpers():
-    allowed = {"hylos_sim", "hylos_sim.version", "hylos_sim.config", "hylos_sim.errors"}
+    allowed = {"hylos_sim", "hylos_sim.version", "hylos_sim.config", "hylos_sim.errors", "hylos_sim.registry"}
     for path in (PKG / "control").glob("*.py"):
         for mod in imports_of(path):
             assert mod.startswith("hylos_sim.control") or mod in allowed, f"{path.name} imports {mod}"
@@ -185,4 +185,4 @@ def test_control_imports_with_mujoco_blocked():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     # nothing of the plant, the simulation or the recording came along
-    assert proc.stdout.strip() == "['hylos_sim.config', 'hylos_sim.errors', 'hylos_sim.version']"
+    assert proc.stdout.strip() == "['hylos_sim.config', 'hylos_sim.errors', 'hylos_sim.registry', 'hylos_sim.version']"

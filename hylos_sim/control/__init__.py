@@ -8,12 +8,13 @@
 * :mod:`.posture`: measured and desired posture (Sec. III-D, IV).
 * :mod:`.trajectory`: trajectory feedback (eq. 21-23).
 * :mod:`.paper`: the paper's controller (eq. 19-24), one implementation of the port.
-* :mod:`.loading`: the scenario's ``[controller]`` table; a controller class found by name.
+* :mod:`.loading`: the scenario's ``[controller]`` table; a controller class found by name
+  (``package.module:Name``, or a short name registered in :data:`.ports.CONTROLLERS`).
 """
 
 from .loading import PAPER_CLASS, ControllerConfig, load_controller_class
 from .paper import PaperConfig, PaperController
-from .ports import ControlOutput, Controller, ControllerContext, Measurement
+from .ports import CONTROLLERS, ControlOutput, Controller, ControllerContext, Measurement
 
-__all__ = ["PAPER_CLASS", "ControlOutput", "Controller", "ControllerConfig", "ControllerContext", "Measurement",
+__all__ = ["CONTROLLERS", "PAPER_CLASS", "ControlOutput", "Controller", "ControllerConfig", "ControllerContext", "Measurement",
            "PaperConfig", "PaperController", "load_controller_class"]

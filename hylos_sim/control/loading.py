@@ -1,6 +1,8 @@
 """The scenario's ``[controller]`` table, and building the controller it names.
 
-``controller.class = "package.module:Name"`` names the controller; the module is imported by
+``controller.class = "package.module:Name"`` names the controller, or a registered controller's
+short name (:data:`CONTROLLERS`: ``"paper"``, ``"preview"``, read as the ``package.module:Name`` of
+the class it names, :func:`controller_name`); the module is imported by
 name, from the Python path, then the scenario's own folder (``controller.search_path``
 overrides that folder), then the working folder. Importing a module runs its code: a controller
 named by a scenario is code the scenario runs, so a scenario is trusted as a script is. A
@@ -32,14 +34,28 @@ from typing import Any
 
 from ..config import Config, field, load_config
 from ..errors import ConfigError
+from . import preview  # noqa: F401 (registers "preview" in CONTROLLERS)
 from .paper import PAPER_KEYS, PaperConfig, PaperController, paper_options  # noqa: F401 (PAPER_KEYS: for callers)
-from .ports import ControllerContext
+from .ports import CONTROLLERS, ControllerContext
 
 PAPER_CLASS = "hylos_sim.control.paper:PaperController"
 PREVIEW_CLASS = "hylos_sim.control.preview:PreviewController"
 BUILTIN_CONTROLLERS = frozenset({PAPER_CLASS, PREVIEW_CLASS})  # the controllers a received recording may name without --trust-controller
 TRUST_FLAG = "--trust-controller"
 _NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+
+
+def controller_name(name: Any) -> Any:
+    """The ``package.module:Name`` of a registered controller's short name (``"paper"``), else
+    ``name`` as given: every check of a class name (the paper's? built in?) reads this."""
+    if isinstance(name, str) and name in CONTROLLERS:
+        return class_name(CONTROLLERS[name])
+    return name
+
+
+def _name_error(source: str, key: str, name: Any) -> ConfigError:
+    known = ", ".join(map(repr, CONTROLLERS))
+    return ConfigError(source, key, f"must be 'package.module:Name' or one of {known} (got {name!r})")
 
 
 @dataclass
@@ -61,8 +77,9 @@ class ControllerConfig(Config):
         """A class name of the form ``package.module:Name``; the paper's options checked by its
         config (each error names ``controller.options.<key>``) and written out in full, so that a
         scenario as run holds every value the controller used."""
+        self.cls = controller_name(self.cls)  # a short name: its class's full name, as run and recorded
         if not _NAME.fullmatch(self.cls):
-            raise ConfigError(source, f"{prefix}.class" if prefix else "class", f"must be 'package.module:Name' (got {self.cls!r})")
+            raise _name_error(source, f"{prefix}.class" if prefix else "class", self.cls)
         if self.is_paper:
             where = f"{prefix}.options" if prefix else "options"
             if not isinstance(self.options, dict):
@@ -97,7 +114,7 @@ def migrate_paper_keys(table: Any, source: str, prefix: str = "controller", stri
     flat = {k: v for k, v in table.items() if k in PAPER_KEYS}
     if not flat:
         return table
-    cls = table.get("class", PAPER_CLASS)
+    cls = controller_name(table.get("class", PAPER_CLASS))
     key = next(iter(flat))
     if cls != PAPER_CLASS and not family:
         raise ConfigError(source, f"{prefix}.{key}", f"is a key of the paper's controller, not of {cls!r}: give "
@@ -115,6 +132,7 @@ def migrate_paper_keys(table: Any, source: str, prefix: str = "controller", stri
 def of_paper_family(name: str, source: str, search_dir: str | Path | None) -> bool:
     """Whether the controller class ``name`` is the paper's or a subclass of it (imported to tell;
     False when it cannot be: the loader reports that in its own words)."""
+    name = controller_name(name)
     if name == PAPER_CLASS:
         return True
     try:
@@ -154,7 +172,7 @@ def describe(exc: BaseException) -> str:
 def check_trusted(name: str, source: str, trusted: bool) -> None:
     """Refuse a controller a received file names (a recording) unless it is built in or ``trusted``:
     building it imports its module, which runs its code (issue 23)."""
-    if not trusted and name not in BUILTIN_CONTROLLERS:
+    if not trusted and controller_name(name) not in BUILTIN_CONTROLLERS:
         raise ConfigError(source, "controller.class", f"{name!r} is not a built-in controller: replaying it would import "
                           f"and run its code; give {TRUST_FLAG} if you trust this recording")
 
@@ -253,15 +271,18 @@ def _append(folder: str) -> None:
 
 
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
-    """Import the controller class ``package.module:Name``; a one-line :class:`ConfigError` if it cannot be used.
+    """Import the controller class ``package.module:Name`` (a registered short name: its class,
+    imported already); a one-line :class:`ConfigError` if it cannot be used.
 
     The module is looked for on the Python path, then in ``search_dir``, then in the working
     folder, one module per folder (:func:`_import`).
     """
     if name == PAPER_CLASS:
         return PaperController
-    if not _NAME.fullmatch(name):
-        raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
+    if isinstance(name, str) and name in CONTROLLERS:
+        return CONTROLLERS[name]
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise _name_error(source, key, name)
     module_name, attr = name.split(":")
     folder = _folder_of(module_name, search_dir)  # the scenario's folder, else the working folder
     try:

@@ -38,7 +38,7 @@ from .inverse_velocity import inverse_velocity
 from .levelling import GRAVITY, TwistLevelling, fill_unread, forces_from_efforts, gain_bound, normal_forces
 from .kinematics import decoupling_rows, ground_angles, leg_kinematics, wheel_axle
 from .posture import TWIST_MODE, Posture, desired_posture, estimate_normals, measure_posture, plane_residual, tilt_matrix, tilt_rows, twist_load
-from .ports import ControlOutput, ControllerContext, Measurement
+from .ports import CONTROLLERS, ControlOutput, ControllerContext, Measurement
 from .trajectory import trajectory_feedback, wrap_angle
 
 
@@ -124,6 +124,7 @@ class PaperOutput(ControlOutput):
                             "twist_force": self.twist_force}
 
 
+@CONTROLLERS.register("paper")
 class PaperController:
     """Decoupled posture and trajectory controller of Grand et al. (ICRA 2004).
 

@@ -27,9 +27,23 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..registry import Registry
 from .kinematics import RobotParams
 
 TARGET_SHAPE = (4, 4)  # legs x (alpha_dot, beta_dot, gamma_dot, omega)
+def _controller(name: str, cls: Any) -> None:
+    """A controller's short name is an identifier (``controller.class = "paper"``), never of the
+    ``package.module:Name`` form; what it names is a class with a ``step(measurement)`` method."""
+    if not name.isidentifier():
+        raise ValueError(f"controller name {name!r} is not an identifier")
+    if not isinstance(cls, type) or not callable(getattr(cls, "step", None)):
+        raise ValueError(f"controller {name!r} must be a class with a step(measurement) method (got {cls!r})")
+
+
+# the controllers named by a short name (``controller.class = "paper"``) as well as by
+# ``package.module:Name``: ``@CONTROLLERS.register("name")`` on the class (hylos_sim.control.loading)
+CONTROLLERS: Registry[type] = Registry("controller", _controller)
+
 SENSOR_FIELDS: set[str] = set()  # the registered sensors' names (hylos_sim.plant.sensors.SENSORS adds them)
 
 

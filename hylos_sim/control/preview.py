@@ -42,7 +42,7 @@ from . import vec3
 from .inverse_velocity import inverse_velocity
 from .kinematics import decoupling_rows
 from .paper import PAPER_KEYS, PaperController, PaperOutput
-from .ports import ControllerContext, HeightScan, Measurement
+from .ports import CONTROLLERS, ControllerContext, HeightScan, Measurement
 from .trajectory import wrap_angle
 
 
@@ -172,6 +172,7 @@ def normal_speed_capacity(legs, normals: np.ndarray, params, share: float) -> np
     return out
 
 
+@CONTROLLERS.register("preview")
 class PreviewController(PaperController):
     """The paper's controller plus a feed-forward planned from the height scan (module docstring).
 
