@@ -116,6 +116,21 @@ def _hints(cls) -> dict:
     return typing.get_type_hints(cls)
 
 
+@functools.cache
+def _fields(cls) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def check_field(cls, name: str, value: Any, source: str, key: str) -> Any:
+    """``value`` for the field ``name`` of the config class ``cls``, checked as the loader checks a
+    field (:func:`check_config`): converted to its type (an int given for a float becomes a float)
+    and held to its range, length or choices; a one-line :class:`ConfigError` naming ``source`` and
+    ``key`` otherwise. Returns the converted value (the table's own ``validate`` is not run)."""
+    value = _convert(value, _hints(cls)[name], source, key)
+    _check(value, dict(_fields(cls)[name].metadata), source, key)
+    return value
+
+
 def check_config(obj, source: str, prefix: str = "") -> None:
     """Check a built config's fields (types, ranges, lengths, choices) and its ``validate``.
 
@@ -357,7 +372,8 @@ def _toml_key(k: str) -> str:
     return k if _BARE_KEY.fullmatch(k) else _toml_string(k)
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
+    """One value written as TOML (a scalar, an inline array or table), as ``--set`` reads it back."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
@@ -365,10 +381,13 @@ def _toml_value(v) -> str:
     if isinstance(v, str):
         return _toml_string(v)
     if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+_toml_value = toml_value  # the name hylos_sim.check imports today (to go once it reads toml_value)
 
 
 def dumps_toml(data: dict, _table: str = "") -> str:
@@ -376,7 +395,7 @@ def dumps_toml(data: dict, _table: str = "") -> str:
     scalars = {k: v for k, v in data.items() if not (isinstance(v, dict) and v)}
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and v}
     blocks = []
-    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars.items()]
+    lines = [f"{_toml_key(k)} = {toml_value(v)}" for k, v in scalars.items()]
     if _table and lines:
         lines.insert(0, f"[{_table}]")
     if lines:

@@ -451,9 +451,9 @@ def test_a_recording_replays_the_scenario_it_was_given(tmp_path, capsys, monkeyp
 
 
 def _inline(table: dict) -> str:
-    from hylos_sim.config import _toml_value
+    from hylos_sim.config import toml_value
 
-    return _toml_value(table)
+    return toml_value(table)
 
 
 NOT_RECORDABLE = {  # case: (--set, the key the error names)

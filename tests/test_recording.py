@@ -177,7 +177,7 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
     """--connect URL: a headless Rerun server (`rerun --save`, on loopback) receives the run."""
     import socket
 
-    from hylos_sim.record.readback import _rerun_cli
+    from hylos_sim.record.readback import rerun_command
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -187,7 +187,7 @@ def test_connect_streams_to_a_running_viewer_server(tmp_path):
 
     # its own process group, stopped as a terminal's Ctrl-C stops it: SIGINT to the group reaches
     # the server binary itself, not only the Python launcher in front of it
-    server = subprocess.Popen([_rerun_cli(), "--save", str(out), "--port", str(port), "--bind", "127.0.0.1"],
+    server = subprocess.Popen([rerun_command(), "--save", str(out), "--port", str(port), "--bind", "127.0.0.1"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
                               preexec_fn=ctrl_c_works)
     log = Lines(server.stderr)

@@ -40,7 +40,8 @@ class RecordingError(HylosError):
         super().__init__(f"{path}: {message}")
 
 
-def _rerun_cli() -> str | None:
+def rerun_command() -> str | None:
+    """The ``rerun`` command beside this Python (its venv's), else on the PATH; None without one."""
     exe = Path(sys.executable).with_name("rerun")
     return str(exe) if exe.exists() else shutil.which("rerun")
 
@@ -54,7 +55,7 @@ def verify_file(path: Path) -> bool:
     """
     if not path.is_file():
         raise RecordingError(path, "no such recording")
-    cli = _rerun_cli()
+    cli = rerun_command()
     if cli is None:
         return True
     r = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)

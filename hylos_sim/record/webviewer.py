@@ -20,7 +20,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from ..errors import HylosError
-from .readback import _rerun_cli
+from .readback import rerun_command
 
 
 def rerun_cli() -> str | None:
@@ -34,7 +34,7 @@ def rerun_cli() -> str | None:
             return str(exe)
     except ImportError:
         pass
-    return _rerun_cli()
+    return rerun_command()
 
 WEB_PORT = 9090  # Rerun's own default
 BIND = "127.0.0.1"

@@ -67,7 +67,7 @@ class _Group:
             whole = len(mine) == len(self.members) and len(by) == 1
             plan = self._plans[key] = [
                 (segments, None if whole else np.array([row for row, _ in rk], dtype=np.int32),
-                 [(row, k, sims[k]._opt, sims[k]._sensor_flags, sims[k].idx.ctrl_slice) for row, k in rk])
+                 [(row, k, *sims[k].sensor_stage, sims[k].idx.ctrl_slice) for row, k in rk])
                 for segments, rk in by.items()]
         return plan
 
@@ -93,7 +93,8 @@ class _Group:
             except mjb.SimulationError as exc:  # these worlds kept their state; the others stepped
                 for row in exc.ids:
                     k = self.members[int(row)]
-                    sims[k]._opt.disableflags = sims[k]._sensor_flags[True]  # a stopped world's sensors on
+                    opt, flags = sims[k].sensor_stage
+                    opt.disableflags = flags[True]  # a stopped world's sensors on
                     lock._stop(k, SimulationError(f"MuJoCo error: {self.batch.error(int(row))}", sims[k].time))
                 left = [(row, k) for row, k, *_ in worlds if not lock.done[k]]
                 if left:  # the rest of the tick without them

@@ -236,6 +236,13 @@ class Simulation:
         self.physics()
         return self.end_tick()
 
+    @property
+    def sensor_stage(self) -> tuple[mujoco.MjOption, tuple[int, int]]:
+        """The model's option struct and its ``disableflags`` with MuJoCo's sensor stage off and
+        on (indexed by "sensors on"): what a loop that steps this world sets before each segment
+        (``opt.disableflags = flags[on]``), as :meth:`physics` and the lock-step batch do."""
+        return self._opt, self._sensor_flags
+
     def physics(self) -> None:
         """The tick's physics steps, in its segments: ``self.targets`` written where the latency
         ends, MuJoCo's sensor stage on only where sensors are read (:func:`.sampling.tick_segments`)."""

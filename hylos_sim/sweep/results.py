@@ -14,12 +14,17 @@ from ..files import atomic_path
 INT64 = (-(2**63), 2**63 - 1)
 
 
-def _jsonable(v):
+def jsonable(v):
+    """A value json cannot write, as it can (``json.dumps(..., default=jsonable)``): numpy's
+    integers and floats as Python's, anything else as its ``str``."""
     if isinstance(v, (np.integer,)):
         return int(v)
     if isinstance(v, (np.floating,)):
         return float(v)
     return str(v)
+
+
+_jsonable = jsonable  # the name hylos_sim.sweep.engine imports today (to go once it reads jsonable)
 
 
 def results_table(rows: list[dict]):
@@ -47,7 +52,7 @@ def results_table(rows: list[dict]):
     cols["failures"] = ["; ".join(r["failures"]) for r in rows]
     cols["error"] = [r["error"] or "" for r in rows]
     cols["wall_s"] = [float(r["wall_s"]) for r in rows]
-    cols["overrides"] = [json.dumps(r["overrides"], sort_keys=True, default=_jsonable) for r in rows]
+    cols["overrides"] = [json.dumps(r["overrides"], sort_keys=True, default=jsonable) for r in rows]
     types = [_arrow_type(pa, v) for v in cols.values()]
     if not rows or any(t is None for t in types):
         return pa.table(cols)

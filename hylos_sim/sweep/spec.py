@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, _check, _convert, _hints, check_plain, load_config, read_toml, table_key, to_dict
+from ..config import Config, check_field, check_plain, load_config, read_toml, table_key, to_dict
 from ..config import field as cfield
 from ..errors import ConfigError
 from ..files import check_name
@@ -441,7 +441,6 @@ def _rebuild(obj, tree: dict, point: dict):
         raise _Unsure
     cls = type(obj)
     fields, registered, tables, validate = _table_fields(cls)
-    hints = _hints(cls)
     if hasattr(obj, "__dict__"):  # a shallow copy, as copy.copy makes it but a third of its cost
         new = object.__new__(cls)
         new.__dict__.update(obj.__dict__)
@@ -459,8 +458,7 @@ def _rebuild(obj, tree: dict, point: dict):
             value = {**getattr(new, f.name), part: _rebuild(getattr(obj, f.name)[part], sub, point)}
         else:  # not a key of the table: the full load names it
             raise _Unsure
-        value = _convert(value, hints[f.name], "", sub if isinstance(sub, str) else part)
-        _check(value, dict(f.metadata), "", part)
+        value = check_field(cls, f.name, value, "", sub if isinstance(sub, str) else part)
         object.__setattr__(new, f.name, value)
     if validate:
         new.validate("", "")
