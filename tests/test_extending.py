@@ -1,8 +1,12 @@
-"""docs/extending.md's three examples, run as written there: a terrain kind, a metric and a sensor,
-each one definition, reach everything their registry feeds (scenario keys, validation, the run,
-the metrics table, list --metrics, the bounds, the controller's measurement)."""
+"""docs/extending.md's five examples, run as written there: a terrain kind, a path kind, a sensor,
+a metric and a controller, each one definition registered in a registry of the one shape
+(hylos_sim.registry.Registry), reach everything their registry feeds (scenario keys, validation,
+the run, the metrics table, list --metrics, the bounds, the controller's measurement, the
+controller's short name)."""
 
 import re
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -16,31 +20,54 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "extending.md"
 FLAT = SCENARIO_DIR / "flat_line.toml"
 
 
+TERRAIN, PATH, SENSOR, METRIC, CONTROLLER = range(5)  # the blocks, in the page's order
+
+
 def example(n: int) -> dict:
-    """Run the n-th ``python`` block of docs/extending.md; its names."""
+    """Run the n-th ``python`` block of docs/extending.md as a module of its own (importable by its
+    name, as a module that registers an extension is); its names."""
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)
-    assert len(blocks) == 3
-    ns: dict = {"__name__": f"extending_example_{n}"}
-    exec(compile(blocks[n], f"{DOC}:block{n}", "exec"), ns)
-    return ns
+    assert len(blocks) == 5
+    module = types.ModuleType(f"extending_example_{n}")
+    sys.modules[module.__name__] = module
+    exec(compile(blocks[n], f"{DOC}:block{n}", "exec"), module.__dict__)
+    return module.__dict__
 
 
 @pytest.fixture
 def terrain_kind():
     from hylos_sim.world import terrain_kinds as tk
 
-    ns = example(0)
+    ns = example(TERRAIN)
     yield ns
     del tk.KINDS["washboard"]
+
+
+@pytest.fixture
+def path_kind():
+    from hylos_sim.world.paths import PATH_KINDS
+
+    ns = example(PATH)
+    yield ns
+    PATH_KINDS.unregister("slalom")
 
 
 @pytest.fixture
 def metric():
     from hylos_sim.sim import metrics
 
-    ns = example(1)
+    ns = example(METRIC)
     yield ns
     del metrics.METRICS["height_error_max_m"]
+
+
+@pytest.fixture
+def controller():
+    from hylos_sim.control import CONTROLLERS
+
+    ns = example(CONTROLLER)
+    yield ns
+    CONTROLLERS.unregister("creep")
 
 
 @pytest.fixture
@@ -48,7 +75,7 @@ def sensor():
     from hylos_sim.plant import sensors
     from hylos_sim.plant.config import SensorsConfig
 
-    ns = example(2)
+    ns = example(SENSOR)
     yield ns
     from hylos_sim.control.ports import SENSOR_FIELDS
 
@@ -69,6 +96,29 @@ def test_a_terrain_kind_is_one_class(terrain_kind):
     assert Simulation(sc).run().error is None  # MuJoCo drives over it
     with pytest.raises(ConfigError, match=r"terrain\.wavelength: must be greater than 0"):
         load_scenario(FLAT, {"terrain.kind": "washboard", "terrain.wavelength": 0.0})
+    with pytest.raises(ConfigError, match=r"flat_line\.toml: terrain\.kind: must be one of 'flat', .*'washboard' "
+                       r"\(got 'washbord'\)$"):
+        load_scenario(FLAT, {"terrain.kind": "washbord"})
+
+
+def test_a_path_kind_is_one_class(path_kind, tmp_path):
+    from hylos_sim.world.paths import build_path
+
+    slalom = tmp_path / "slalom.toml"
+    slalom.write_text('[run]\nduration = 6.0\n[start]\nx = -3.0\n[path]\nkind = "slalom"\nlength = 3.0\n')
+    sc = load_scenario(slalom, {"path.amplitude": 0.1})
+    assert type(sc.path).__name__ == "SlalomPath" and sc.as_run()["path"]["amplitude"] == 0.1
+    ref = build_path(sc.path, (0.0, 0.0, 0.0))
+    moving = ref.t > sc.path.start_delay
+    np.testing.assert_allclose(ref.y, 0.1 * np.sin(2 * np.pi * ref.x / 2.0), atol=1e-4)  # the sine (its chords), along x
+    assert 0.09 < np.max(np.abs(ref.y)) <= 0.1 and np.ptp(ref.theta[moving]) > 0.1  # theta_d follows the tangent
+    out = Simulation(sc).run()
+    assert out.error is None and out.metrics["cross_track_max_m"] < 0.1  # the controller follows it
+    with pytest.raises(ConfigError, match=r"path\.wavelength: must be greater than 0"):
+        load_scenario(slalom, {"path.wavelength": 0.0})
+    with pytest.raises(ConfigError, match=r"path\.kind: must be one of 'line', 'arc', 'spline', 'waypoints', 'slalom' "
+                       r"\(got 'slalon'\)$"):
+        load_scenario(FLAT, {"path.kind": "slalon"})
 
 
 def test_a_metric_is_one_entry(metric, capsys):
@@ -112,3 +162,29 @@ def test_a_sensor_is_one_class_and_changes_nothing_else(sensor):
         load_scenario(FLAT, {"sensors.sonar.noise": -1.0})
     with pytest.raises(AttributeError, match="no field or registered sensor 'sonr'"):
         getattr(sim.sensors.read(sim.data, sim.idx), "sonr")  # noqa: B009 (the misspelt name is the point)
+    assert sensor["Sonar"].NAME == "sonar"  # the name it is registered by
+
+
+def test_a_controller_is_one_class_named_short_or_in_full(controller):
+    from hylos_sim.control.loading import BUILTIN_CONTROLLERS, check_trusted
+
+    full = "extending_example_4:Creep"
+    sc = load_scenario(FLAT, {"controller.class": "creep", "controller.options.speed": 0.1, "run.duration": 4.0})
+    assert sc.controller.cls == full and sc.as_run()["controller"]["class"] == full  # recorded by its full name
+    sim = Simulation(sc)
+    assert type(sim.controller) is controller["Creep"]
+    out = sim.run()
+    assert out.error is None and 0.25 < out.metrics["distance_m"] < 0.45  # 0.1 m/s for 4 s, rolling straight on
+    same = Simulation(load_scenario(FLAT, {"controller.class": full, "controller.options.speed": 0.1,
+                                           "run.duration": 4.0})).run()
+    assert same.metrics == out.metrics  # the short name is the full one
+    # the built-in controllers by their short names; a recording naming any other is still refused untrusted
+    assert load_scenario(FLAT, {"controller.class": "paper"}).controller.is_paper
+    assert load_scenario(FLAT, {"controller.class": "preview"}).controller.cls in BUILTIN_CONTROLLERS
+    check_trusted("preview", "r.rrd", trusted=False)
+    for name in ("creep", full):
+        with pytest.raises(ConfigError, match="is not a built-in controller"):
+            check_trusted(name, "r.rrd", trusted=False)
+    with pytest.raises(ConfigError, match=r"controller\.class: must be 'package\.module:Name' or one of 'paper', "
+                       r"'preview', 'creep' \(got 'crep'\)$"):
+        load_scenario(FLAT, {"controller.class": "crep"})

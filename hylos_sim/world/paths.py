@@ -52,6 +52,17 @@ class PathBase(Config):
     start_delay: float = field(1.0, unit="s", doc="time at rest before the reference moves", ge=0.0, le=36000.0)
     turn_rate_deg: float = field(20.0, unit="deg/s", doc="heading rate on turns on the spot", gt=0.0, le=360.0)
 
+    def reference(self, start: tuple[float, float, float]) -> "ReferencePath":
+        """The timed reference from ``start = (x, y, yaw)`` (m, m, rad): a kind's shape, timed by
+        :func:`along_tangent` (theta_d the tangent) or :func:`timed` (poses of its own)."""
+        raise NotImplementedError(f"path kind {self.kind!r} has no reference()")
+
+    def path_length(self, start: tuple[float, float]) -> float | None:
+        """The path's length (m) from ``start``, for refusing one longer than MAX_PATH_LENGTH
+        before sampling it; None: not known before (:func:`timed` still refuses a path that takes
+        longer than MAX_PATH_TIME to follow)."""
+        return None
+
 
 @PATH_KINDS.register("line")
 @dataclass
@@ -61,6 +72,16 @@ class LinePath(PathBase):
 
     length: float = field(5.0, unit="m", doc="length of the line", gt=0.0, le=MAX_PATH_LENGTH)
     heading_deg: float = field(0.0, unit="deg", doc="direction relative to the start yaw")
+
+    def path_length(self, start):
+        return self.length
+
+    def reference(self, start):
+        x0, y0, yaw0 = start
+        a = yaw0 + np.radians(self.heading_deg)
+        s = np.linspace(0.0, self.length, max(2, int(self.length / 0.01) + 1))
+        xy = np.stack([x0 + s * np.cos(a), y0 + s * np.sin(a)], axis=1)
+        return along_tangent(xy, self.speed, self.start_delay)
 
 
 @PATH_KINDS.register("arc")
@@ -76,6 +97,19 @@ class ArcPath(PathBase):
         """Refuse an arc that sweeps no angle."""
         if self.angle_deg == 0:
             raise ConfigError(source, f"{prefix}.angle_deg", "must not be zero")
+
+    def path_length(self, start):
+        return abs(np.radians(self.angle_deg)) * self.radius
+
+    def reference(self, start):
+        x0, y0, yaw0 = start
+        sweep = np.radians(self.angle_deg)
+        sign = np.sign(sweep)
+        cx, cy = x0 - sign * self.radius * np.sin(yaw0), y0 + sign * self.radius * np.cos(yaw0)
+        n = max(2, int(abs(sweep) * self.radius / 0.01) + 1)
+        phi = yaw0 - sign * np.pi / 2 + np.linspace(0.0, sweep, n)
+        xy = np.stack([cx + self.radius * np.cos(phi), cy + self.radius * np.sin(phi)], axis=1)
+        return along_tangent(xy, self.speed, self.start_delay)
 
 
 def _check_points(points: list, width: int, form: str, source, prefix: str) -> None:
@@ -99,6 +133,23 @@ class SplinePath(PathBase):
         """Refuse an empty list, or a point that is not [x, y]."""
         _check_points(self.points, 2, "[x, y]", source, prefix)
 
+    def path_length(self, start):
+        return _polyline_length(start, self.points)
+
+    def reference(self, start):
+        x0, y0, yaw0 = start
+        pts = np.vstack([[x0, y0], np.asarray(self.points, float)])
+        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        keep = np.concatenate([[True], np.diff(chord) > 1e-9])
+        pts, chord = pts[keep], chord[keep]
+        if len(pts) < 2:
+            return timed(pts[:1].repeat(2, 0), np.array([yaw0, yaw0]), np.array([SAMPLE_DT]), self.start_delay)
+        from scipy.interpolate import CubicSpline  # scipy only for a spline path
+
+        spline = CubicSpline(chord, pts, bc_type="natural" if len(pts) > 2 else "not-a-knot")
+        u = np.linspace(0.0, chord[-1], max(2, int(chord[-1] / 0.005) + 1))
+        return along_tangent(spline(u), self.speed, self.start_delay)
+
 
 @PATH_KINDS.register("waypoints")
 @dataclass
@@ -112,6 +163,25 @@ class WaypointsPath(PathBase):
     def validate(self, source, prefix):
         """Refuse an empty list, or a point that is not [x, y, yaw_deg]."""
         _check_points(self.points, 3, "[x, y, yaw_deg]", source, prefix)
+
+    def path_length(self, start):
+        return _polyline_length(start, self.points)
+
+    def reference(self, start):
+        x0, y0, yaw0 = start
+        pts = np.vstack([[x0, y0, yaw0], [[p[0], p[1], np.radians(p[2])] for p in self.points]])
+        yaw = np.unwrap(pts[:, 2])
+        dist = np.hypot(*np.diff(pts[:, :2], axis=0).T)
+        turn = np.abs(np.diff(yaw))
+        durations = np.maximum(dist / self.speed, turn / np.radians(self.turn_rate_deg))
+        durations = np.maximum(durations, SAMPLE_DT)
+        return timed(pts[:, :2], yaw, durations, self.start_delay)
+
+
+def _polyline_length(start: tuple[float, float], points: list) -> float:
+    """Length (m) of the legs from ``start`` through the points' [x, y]."""
+    pts = np.vstack([start, np.asarray([p[:2] for p in points], float)])
+    return float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
 
 
 KINDS = PATH_KINDS  # the name earlier versions read
@@ -214,8 +284,9 @@ def _straight(pts: np.ndarray) -> np.ndarray | None:
     return pts[0] + np.outer([along.min(), along.max()], u)
 
 
-def _timed(s_xy: np.ndarray, heading: np.ndarray, durations: np.ndarray, delay: float) -> ReferencePath:
-    """Resample poses placed at cumulative times onto the SAMPLE_DT grid, after ``delay``."""
+def timed(s_xy: np.ndarray, heading: np.ndarray, durations: np.ndarray, delay: float) -> ReferencePath:
+    """The reference through the poses ``s_xy`` (k, 2) with headings ``heading`` (k,), each leg
+    taking ``durations`` (k - 1,) s, after ``delay`` s at the first: resampled every SAMPLE_DT."""
     times = delay + np.concatenate([[0.0], np.cumsum(durations)])
     if not times[-1] <= MAX_PATH_TIME:
         raise PathTooLong(f"takes {times[-1]:.4g} s to follow (start_delay included), more than {MAX_PATH_TIME:g} s")
@@ -227,63 +298,20 @@ def _timed(s_xy: np.ndarray, heading: np.ndarray, durations: np.ndarray, delay: 
     return ReferencePath(t, x, y, th)
 
 
-def _along_tangent(xy: np.ndarray, speed: float, delay: float) -> ReferencePath:
+def along_tangent(xy: np.ndarray, speed: float, delay: float) -> ReferencePath:
+    """The reference along the polyline ``xy`` (k, 2) at ``speed`` m/s after ``delay`` s, theta_d
+    its tangent (eq. 21)."""
     d = np.hypot(*np.diff(xy, axis=0).T)
     tangent = np.arctan2(np.diff(xy[:, 1]), np.diff(xy[:, 0]))
     heading = np.concatenate([tangent, tangent[-1:]])
-    return _timed(xy, heading, d / speed, delay)
-
-
-def _check_length(cfg: PathBase, start: tuple[float, float]) -> None:
-    """Refuse, before sampling it, a path longer than MAX_PATH_LENGTH."""
-    if isinstance(cfg, LinePath):
-        length = cfg.length
-    elif isinstance(cfg, ArcPath):
-        length = abs(np.radians(cfg.angle_deg)) * cfg.radius
-    elif isinstance(cfg, (SplinePath, WaypointsPath)):
-        pts = np.vstack([start, np.asarray([p[:2] for p in cfg.points], float)])
-        length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
-    else:
-        return
-    if not length <= MAX_PATH_LENGTH:
-        raise PathTooLong(f"is {length:.4g} m long, more than {MAX_PATH_LENGTH:g} m")
+    return timed(xy, heading, d / speed, delay)
 
 
 def build_path(cfg: PathBase, start: tuple[float, float, float]) -> ReferencePath:
-    """The reference path that ``cfg`` describes, starting at ``start = (x, y, yaw)`` (m, m, rad)."""
+    """The reference path that ``cfg`` describes, starting at ``start = (x, y, yaw)`` (m, m, rad):
+    its kind's :meth:`PathBase.reference`, refused first when longer than MAX_PATH_LENGTH."""
     x0, y0, yaw0 = start
-    _check_length(cfg, (x0, y0))
-    if isinstance(cfg, LinePath):
-        a = yaw0 + np.radians(cfg.heading_deg)
-        s = np.linspace(0.0, cfg.length, max(2, int(cfg.length / 0.01) + 1))
-        xy = np.stack([x0 + s * np.cos(a), y0 + s * np.sin(a)], axis=1)
-        return _along_tangent(xy, cfg.speed, cfg.start_delay)
-    if isinstance(cfg, ArcPath):
-        sweep = np.radians(cfg.angle_deg)
-        sign = np.sign(sweep)
-        cx, cy = x0 - sign * cfg.radius * np.sin(yaw0), y0 + sign * cfg.radius * np.cos(yaw0)
-        n = max(2, int(abs(sweep) * cfg.radius / 0.01) + 1)
-        phi = yaw0 - sign * np.pi / 2 + np.linspace(0.0, sweep, n)
-        xy = np.stack([cx + cfg.radius * np.cos(phi), cy + cfg.radius * np.sin(phi)], axis=1)
-        return _along_tangent(xy, cfg.speed, cfg.start_delay)
-    if isinstance(cfg, SplinePath):
-        pts = np.vstack([[x0, y0], np.asarray(cfg.points, float)])
-        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        keep = np.concatenate([[True], np.diff(chord) > 1e-9])
-        pts, chord = pts[keep], chord[keep]
-        if len(pts) < 2:
-            return _timed(pts[:1].repeat(2, 0), np.array([yaw0, yaw0]), np.array([SAMPLE_DT]), cfg.start_delay)
-        from scipy.interpolate import CubicSpline  # scipy only for a spline path
-
-        spline = CubicSpline(chord, pts, bc_type="natural" if len(pts) > 2 else "not-a-knot")
-        u = np.linspace(0.0, chord[-1], max(2, int(chord[-1] / 0.005) + 1))
-        return _along_tangent(spline(u), cfg.speed, cfg.start_delay)
-    if isinstance(cfg, WaypointsPath):
-        pts = np.vstack([[x0, y0, yaw0], [[p[0], p[1], np.radians(p[2])] for p in cfg.points]])
-        yaw = np.unwrap(pts[:, 2])
-        dist = np.hypot(*np.diff(pts[:, :2], axis=0).T)
-        turn = np.abs(np.diff(yaw))
-        durations = np.maximum(dist / cfg.speed, turn / np.radians(cfg.turn_rate_deg))
-        durations = np.maximum(durations, SAMPLE_DT)
-        return _timed(pts[:, :2], yaw, durations, cfg.start_delay)
-    raise TypeError(type(cfg))
+    length = cfg.path_length((x0, y0))
+    if length is not None and not length <= MAX_PATH_LENGTH:
+        raise PathTooLong(f"is {length:.4g} m long, more than {MAX_PATH_LENGTH:g} m")
+    return cfg.reference((x0, y0, yaw0))
