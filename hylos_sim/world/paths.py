@@ -47,7 +47,7 @@ class PathBase(Config):
     the path, ``start_delay`` the time held at the start pose, ``turn_rate_deg`` the heading rate
     of a waypoint's turn on the spot."""
 
-    kind: str = field("line", doc="'line', 'arc', 'spline' or 'waypoints'")
+    kind: str = field("line", doc="path kind (PATH_KINDS): 'line', 'arc', 'spline', 'waypoints' or a registered one")
     speed: float = field(0.15, unit="m/s", doc="path speed (paper: 0.15 m/s)", gt=0.0, le=2.0)
     start_delay: float = field(1.0, unit="s", doc="time at rest before the reference moves", ge=0.0, le=36000.0)
     turn_rate_deg: float = field(20.0, unit="deg/s", doc="heading rate on turns on the spot", gt=0.0, le=360.0)

@@ -45,7 +45,7 @@ class TerrainBase(Config):
     """The keys every terrain kind has (``[terrain]``): a grid of ``size`` [Lx, Ly] m centred on the
     origin with a point every ``cell`` m, and the ``seed`` of a random kind's surface."""
 
-    kind: str = field("flat", doc="terrain kind")
+    kind: str = field("flat", doc="terrain kind (TERRAIN_KINDS)")
     description: str = field("", doc="one line shown by `hylos-sim list`")
     name: str = field("", doc="named definition in terrains/ that these keys override")
     inlined_from: str = field("", doc="the named definition a scenario as run inlined (set in recordings; informational)")
