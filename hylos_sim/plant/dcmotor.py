@@ -1,7 +1,7 @@
 """The DC motor servos' heat and power (``plant.servo = "dcmotor"``, docs/plant.md "Servos as DC
 motors"), beside the servos' figures (:class:`hylos_sim.plant.model.DcServo`): the windings'
-temperatures from the delivered currents, the motors' currents and the electrical power each takes
-from its supply. The metrics (:mod:`hylos_sim.sim.metrics`) and the recording
+temperatures from the delivered currents, the motors' currents, their current limits and the
+electrical power each takes from its supply. The metrics (:mod:`hylos_sim.sim.metrics`) and the recording
 (:mod:`hylos_sim.record.telemetry`) both read them from here.
 """
 
@@ -54,6 +54,22 @@ def dc_constants(model) -> tuple[list[int], np.ndarray, np.ndarray]:
     servos = dc_servos_of(model)
     ids = [model.actuator(n).id for n in joint_names()]
     return ids, np.array([s.K for s in servos]), np.array([s.efficiency for s in servos])
+
+
+def motor_currents(model, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A at the gear output, A in the motor), (n, 16), of the output torques ``force`` (N m):
+    force / K, the current the amplifier delivers as the output sees it, and that over the gear's
+    efficiency, the motor's own (torque / (eta K))."""
+    _, K, eta = dc_constants(model)
+    i_out = force / K
+    return i_out, i_out / eta
+
+
+def current_limits(model) -> np.ndarray:
+    """The output torque (N m), (16,), at which each servo's amplifier limits its current: its
+    ``forcerange``."""
+    ids = [model.actuator(n).id for n in joint_names()]
+    return np.abs(model.actuator_forcerange[ids]).max(axis=1)
 
 
 def electrical_power(model, force: np.ndarray, speed: np.ndarray, temp: np.ndarray) -> np.ndarray:

@@ -367,18 +367,16 @@ def dc_motor_metrics(run: "RunLog", after: np.ndarray) -> dict[str, float]:
     Currents are the motors' (behind the gear: torque / (eta K)); the terminal voltage is the
     copper's drop plus the back-EMF, V = i R(T) + kM omega_motor; energy drawn counts what each
     motor takes from the supply (V i > 0), not what braking gives back."""
-    from ..plant.dcmotor import dc_constants, electrical_power, winding_temperature
+    from ..plant.dcmotor import current_limits, electrical_power, motor_currents, winding_temperature
     from ..plant.model import dc_servos_of, joint_names
 
     if dc_servos_of(run.model) is None:
         return {name: NO_DC_MOTOR for name in DC_METRICS}
     log, model = run.truth, run.model
     dt = 1.0 / run.scenario.run.sample_rate
-    ids, K, eta = dc_constants(model)
     force = log.act_force[: log.n]
     speed = log.qvel[: log.n][:, log.act_dof]
-    i_out = force / K  # the current seen at the gear output: eta x the motor's
-    i_motor = i_out / eta
+    i_out, i_motor = motor_currents(model, force)
     temp = winding_temperature(model, i_out, dt)
     power = electrical_power(model, force, speed, temp)
     m: dict[str, float] = {}
@@ -389,8 +387,7 @@ def dc_motor_metrics(run: "RunLog", after: np.ndarray) -> dict[str, float]:
         m[f"{group}_current_max_a"] = max_or_nan(ia[:, cols].ravel())
         m[f"{group}_current_rms_a"] = rms_or_nan(ia[:, cols].ravel())
     m["winding_temp_max_c"] = float(temp.max()) if len(temp) else float("nan")
-    limit = np.abs(model.actuator_forcerange[ids]).max(axis=1)
-    m["current_limit_time_s"] = time_or_nan((np.abs(force[after]) >= AT_LIMIT * limit).any(axis=1), dt)
+    m["current_limit_time_s"] = time_or_nan((np.abs(force[after]) >= AT_LIMIT * current_limits(model)).any(axis=1), dt)
     m["electrical_energy_j"] = float(np.sum(np.maximum(power, 0.0)) * dt)
     return m
 
