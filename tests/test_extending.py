@@ -188,3 +188,46 @@ def test_a_controller_is_one_class_named_short_or_in_full(controller):
     with pytest.raises(ConfigError, match=r"controller\.class: must be 'package\.module:Name' or one of 'paper', "
                        r"'preview', 'creep' \(got 'crep'\)$"):
         load_scenario(FLAT, {"controller.class": "crep"})
+
+
+def test_every_extension_point_is_one_registry_shape():
+    """The five registries are one class: a decorator or a call registers, a name registered twice
+    is refused with both definitions named, and an unknown name read from a file is one line
+    listing the names there are."""
+    from hylos_sim.control import CONTROLLERS
+    from hylos_sim.plant.sensors import SENSORS
+    from hylos_sim.registry import Registry
+    from hylos_sim.sim.metrics import METRICS
+    from hylos_sim.world.paths import PATH_KINDS
+    from hylos_sim.world.terrain_kinds import TERRAIN_KINDS
+
+    for reg, first in ((TERRAIN_KINDS, "flat"), (PATH_KINDS, "line"), (SENSORS, "heightscan"),
+                       (METRICS, "pitch_error_max_deg"), (CONTROLLERS, "paper")):
+        assert isinstance(reg, Registry) and next(iter(reg)) == first
+    reg: Registry = Registry("widget")
+
+    @reg.register("a")
+    class A:
+        pass
+
+    class B:
+        pass
+
+    assert reg.register("b", B) is B and reg["a"] is A and list(reg) == ["a", "b"]
+    assert reg.register("a", A) is A  # the same definition again (a module run twice): nothing changes
+    with pytest.raises(ValueError, match=r"widget 'a' is registered twice \(.*A, .*B\)"):
+        reg.register("a", B)
+    with pytest.raises(ConfigError, match=r"^s\.toml: thing\.kind: must be one of 'a', 'b' \(got 'c'\)$"):
+        reg.lookup("c", "s.toml", "thing.kind")
+    with pytest.raises(ConfigError, match=r"\(got \[1\]\)$"):  # not a name at all: the same one line
+        reg.lookup([1], "s.toml", "thing.kind")
+    reg.unregister("a")
+    assert list(reg) == ["b"]
+    # each extension point's own checks refuse a definition that is not one
+    with pytest.raises(TypeError, match="must be a TerrainBase subclass"):
+        TERRAIN_KINDS.register("nothing", B)
+    with pytest.raises(ValueError, match="must be a class with a step"):
+        CONTROLLERS.register("nothing", B)
+    with pytest.raises(ValueError, match="is registered twice"):
+        METRICS.register("sim_time_s", METRICS["distance_m"])
+    assert "nothing" not in TERRAIN_KINDS and "nothing" not in CONTROLLERS
