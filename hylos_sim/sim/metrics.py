@@ -1,12 +1,11 @@
 """Metrics of a run, from ground truth (never from what the controller measured).
 
 A run is read from its :class:`.runlog.RunLog`. Errors count from ``bounds.settle_time`` on; a
-metric over the samples from then on is NaN when there is none. The metrics themselves are the
-registered terms of :mod:`.metric_terms` (:data:`METRICS`, filled when :mod:`hylos_sim.sim` is
-imported). The
-desired attitude is level (phi = psi = 0, paper Sec. IV), so the pitch and roll errors are the
-true pitch and roll. The ground slope is the plane through the ground under the four wheels, as
-the paper's Fig. 8-9 draw it.
+metric over the samples from then on is NaN when there is none. The desired attitude is level
+(phi = psi = 0, paper Sec. IV), so the pitch and roll errors are the true pitch and roll. The
+ground slope is the plane through the ground under the four wheels, as the paper's Fig. 8-9 draw
+it. The metrics themselves are the registered terms of :mod:`.metric_terms` (:data:`METRICS`,
+filled when :mod:`hylos_sim.sim` is imported); this module is what they read.
 """
 
 from __future__ import annotations
@@ -261,7 +260,6 @@ def rms_or_nan(a) -> float:
 def time_or_nan(flags, dt: float) -> float:
     """Time (s) the per-sample ``flags`` are true, samples ``dt`` apart; NaN when there is no sample."""
     return float(np.sum(flags) * dt) if len(flags) else float("nan")
-
 
 
 class RunInputs:
