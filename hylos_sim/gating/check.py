@@ -68,9 +68,9 @@ class ScenarioCheck:
 
 
 def _toml(v: Any) -> str:
-    from ..config import _toml_value
+    from ..config import toml_value
 
-    return _toml_value(v)
+    return toml_value(v)
 
 
 def resolve(items: list[str], tags: list[str] | None = None) -> list[tuple[str, Path]]:

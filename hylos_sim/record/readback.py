@@ -20,7 +20,7 @@ from ..errors import HylosError
 from ..files import pyplot, write_bytes
 from ..signals import interrupt_since
 from ..sim.config import BoundsConfig
-from ..sim.metrics import METRICS, SOURCES, time_ns
+from ..sim.metrics import METRICS, SOURCES, after_ns
 
 
 
@@ -40,7 +40,8 @@ class RecordingError(HylosError):
         super().__init__(f"{path}: {message}")
 
 
-def _rerun_cli() -> str | None:
+def rerun_command() -> str | None:
+    """The ``rerun`` command beside this Python (its venv's), else on the PATH; None without one."""
     exe = Path(sys.executable).with_name("rerun")
     return str(exe) if exe.exists() else shutil.which("rerun")
 
@@ -54,7 +55,7 @@ def verify_file(path: Path) -> bool:
     """
     if not path.is_file():
         raise RecordingError(path, "no such recording")
-    cli = _rerun_cli()
+    cli = rerun_command()
     if cli is None:
         return True
     r = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
@@ -216,7 +217,6 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
         settle = float(rec.scenario.get("bounds", {}).get("settle_time", BoundsConfig().settle_time))
     except (TypeError, ValueError, AttributeError):
         raise RecordingError(rec.path, "its /meta/scenario has a malformed bounds.settle_time") from None
-    settle_ns = int(time_ns(settle))
     ended_early = rec.run_end.get("status", "complete") != "complete" or rec.cut_short() is not None
 
     def series(entity):
@@ -231,7 +231,8 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
     after = {}  # each source's values after the settle time (as runs decide it: whole nanoseconds)
     for name in {METRICS[k].source for k in names}:
         t, v = series(SOURCES[name])
-        after[name] = np.abs(v[t >= settle_ns]) if v.ndim == 1 else v[t >= settle_ns]
+        keep = after_ns(t, settle)
+        after[name] = np.abs(v[keep]) if v.ndim == 1 else v[keep]
     return {k: METRICS[k].reduce(after[METRICS[k].source]) for k in names}
 
 
