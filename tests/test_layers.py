@@ -56,8 +56,9 @@ def import_graph() -> dict[str, set[str]]:
 # module is in the layer of the longest prefix of its name listed here.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("hylos_sim", "hylos_sim.errors", "hylos_sim.files", "hylos_sim.config", "hylos_sim.signals",
-              "hylos_sim.version", "hylos_sim.machine", "hylos_sim.data", "hylos_sim.term")),
+              "hylos_sim.version", "hylos_sim.machine", "hylos_sim.data", "hylos_sim.term", "hylos_sim.registry")),
     ("control", ("hylos_sim.control",)),  # the robot's software: numpy only
+    ("remote", ("hylos_sim.remote",)),  # controllers in their own process: the protocol, the port, the client
     ("world", ("hylos_sim.world",)),  # terrains and paths
     ("plant", ("hylos_sim.plant",)),  # the MuJoCo model, sensors, probes
     ("sim", ("hylos_sim.sim",)),  # the closed loop, its logs, the metrics
@@ -167,7 +168,7 @@ def test_no_import_cycle():
 
 
 def test_control_imports_only_the_control_layer_and_plain_helpers():
-    allowed = {"hylos_sim", "hylos_sim.version", "hylos_sim.config", "hylos_sim.errors"}
+    allowed = {"hylos_sim", "hylos_sim.version", "hylos_sim.config", "hylos_sim.errors", "hylos_sim.registry"}
     for path in (PKG / "control").glob("*.py"):
         for mod in imports_of(path):
             assert mod.startswith("hylos_sim.control") or mod in allowed, f"{path.name} imports {mod}"
@@ -186,4 +187,4 @@ def test_control_imports_with_mujoco_blocked():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     # nothing of the plant, the simulation or the recording came along
-    assert proc.stdout.strip() == "['hylos_sim.config', 'hylos_sim.errors', 'hylos_sim.version']"
+    assert proc.stdout.strip() == "['hylos_sim.config', 'hylos_sim.errors', 'hylos_sim.registry', 'hylos_sim.version']"

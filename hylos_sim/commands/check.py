@@ -18,7 +18,7 @@ from .outputs import check_distinct, probe
 def options(args):
     from ..gating import CheckOptions
 
-    return CheckOptions(tuple(args.scenarios), seeds=args.seeds, sets=tuple(args.set or ()), baseline=args.baseline,
+    return CheckOptions(tuple(args.scenarios), tags=tuple(args.tag or ()), seeds=args.seeds, sets=tuple(args.set or ()), baseline=args.baseline,
                         save_baseline=args.save_baseline, junit=args.junit, markdown=args.markdown, json=args.json,
                         workers=args.workers, address=args.address, out=args.out, record=not args.no_rrd,
                         progress=not args.quiet)

@@ -1,6 +1,8 @@
 """The scenario's ``[controller]`` table, and building the controller it names.
 
-``controller.class = "package.module:Name"`` names the controller; the module is imported by
+``controller.class = "package.module:Name"`` names the controller, or a registered controller's
+short name (:data:`CONTROLLERS`: ``"paper"``, ``"preview"``, read as the ``package.module:Name`` of
+the class it names, :func:`controller_name`); the module is imported by
 name, from the Python path, then the scenario's own folder (``controller.search_path``
 overrides that folder), then the working folder. Importing a module runs its code: a controller
 named by a scenario is code the scenario runs, so a scenario is trusted as a script is. A
@@ -32,14 +34,28 @@ from typing import Any
 
 from ..config import Config, field, load_config
 from ..errors import ConfigError
+from . import preview  # noqa: F401 (registers "preview" in CONTROLLERS)
 from .paper import PAPER_KEYS, PaperConfig, PaperController, paper_options  # noqa: F401 (PAPER_KEYS: for callers)
-from .ports import ControllerContext
+from .ports import CONTROLLERS, ControllerContext
 
 PAPER_CLASS = "hylos_sim.control.paper:PaperController"
 PREVIEW_CLASS = "hylos_sim.control.preview:PreviewController"
 BUILTIN_CONTROLLERS = frozenset({PAPER_CLASS, PREVIEW_CLASS})  # the controllers a received recording may name without --trust-controller
 TRUST_FLAG = "--trust-controller"
 _NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+
+
+def controller_name(name: Any) -> Any:
+    """The ``package.module:Name`` of a registered controller's short name (``"paper"``), else
+    ``name`` as given: every check of a class name (the paper's? built in?) reads this."""
+    if isinstance(name, str) and name in CONTROLLERS:
+        return class_name(CONTROLLERS[name])
+    return name
+
+
+def _name_error(source: str, key: str, name: Any) -> ConfigError:
+    known = ", ".join(map(repr, CONTROLLERS))
+    return ConfigError(source, key, f"must be 'package.module:Name' or one of {known} (got {name!r})")
 
 
 @dataclass
@@ -52,6 +68,20 @@ class ControllerConfig(Config):
     options: dict[str, Any] = field({}, doc="the controller's options (context.options); the paper's: the keys of "
                                     "its own table, below")
     search_path: str = field("", doc="folder searched for the controller's module after the Python path (default: the scenario's folder)")
+    # a controller in its own process, in any language (docs/protocol.md, hylos_sim/remote/)
+    external: str = field("", doc="a command that runs the controller in its own process, started with its address in "
+                          "HYLOS_SIM_CONTROLLER; 'class' is then not built and its options are sent (docs/protocol.md)")
+    external_address: str = field("", doc="connect to a controller already listening: 'unix:PATH' or 'tcp:HOST:PORT'")
+    external_transport: str = field("unix", doc="the socket a started controller connects to: a Unix socket in a "
+                                    "private folder, or TCP on 127.0.0.1", choices=("unix", "tcp"))
+    external_deadline: float = field(5.0, unit="s", doc="wall-clock time the controller has to answer a tick", gt=0.0, le=3600.0)
+    external_start_deadline: float = field(30.0, unit="s", doc="wall-clock time the controller has to connect and "
+                                           "answer the handshake", gt=0.0, le=3600.0)
+
+    @property
+    def is_external(self) -> bool:
+        """The controller runs in its own process (``external`` or ``external_address``)."""
+        return bool(self.external or self.external_address)
 
     @property
     def is_paper(self) -> bool:
@@ -61,8 +91,10 @@ class ControllerConfig(Config):
         """A class name of the form ``package.module:Name``; the paper's options checked by its
         config (each error names ``controller.options.<key>``) and written out in full, so that a
         scenario as run holds every value the controller used."""
+        self.cls = controller_name(self.cls)  # a short name: its class's full name, as run and recorded
         if not _NAME.fullmatch(self.cls):
-            raise ConfigError(source, f"{prefix}.class" if prefix else "class", f"must be 'package.module:Name' (got {self.cls!r})")
+            raise _name_error(source, f"{prefix}.class" if prefix else "class", self.cls)
+        _check_external(self, source, f"{prefix}." if prefix else "")
         if self.is_paper:
             where = f"{prefix}.options" if prefix else "options"
             if not isinstance(self.options, dict):
@@ -84,6 +116,22 @@ class ControllerConfig(Config):
         return dict(self.options)
 
 
+_ADDRESS = re.compile(r"unix:.+|tcp:(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):[0-9]{1,5}")
+
+
+def _check_external(cfg: ControllerConfig, source, prefix: str) -> None:
+    """``external`` and ``external_address`` are one or the other; an address is ``unix:PATH`` or
+    ``tcp:HOST:PORT`` (hylos_sim/remote/protocol.py parses it)."""
+    if cfg.external and cfg.external_address:
+        raise ConfigError(source, f"{prefix}external_address", "is given with controller.external: the simulator "
+                          "either starts the controller (external) or connects to one listening (external_address)")
+    if cfg.external and not cfg.external.split():
+        raise ConfigError(source, f"{prefix}external", "is blank: give the command that runs the controller")
+    a = cfg.external_address
+    if a and (not _ADDRESS.fullmatch(a) or (a.startswith("tcp:") and not 0 < int(a.rsplit(":", 1)[1]) < 65536)):
+        raise ConfigError(source, f"{prefix}external_address", f"must be 'unix:PATH' or 'tcp:HOST:PORT' (got {a!r})")
+
+
 def migrate_paper_keys(table: Any, source: str, prefix: str = "controller", strict: bool = True,
                        family: bool = False) -> Any:
     """``[controller]`` with the paper's keys in it (the short form of earlier versions, and of
@@ -97,7 +145,7 @@ def migrate_paper_keys(table: Any, source: str, prefix: str = "controller", stri
     flat = {k: v for k, v in table.items() if k in PAPER_KEYS}
     if not flat:
         return table
-    cls = table.get("class", PAPER_CLASS)
+    cls = controller_name(table.get("class", PAPER_CLASS))
     key = next(iter(flat))
     if cls != PAPER_CLASS and not family:
         raise ConfigError(source, f"{prefix}.{key}", f"is a key of the paper's controller, not of {cls!r}: give "
@@ -115,6 +163,7 @@ def migrate_paper_keys(table: Any, source: str, prefix: str = "controller", stri
 def of_paper_family(name: str, source: str, search_dir: str | Path | None) -> bool:
     """Whether the controller class ``name`` is the paper's or a subclass of it (imported to tell;
     False when it cannot be: the loader reports that in its own words)."""
+    name = controller_name(name)
     if name == PAPER_CLASS:
         return True
     try:
@@ -151,10 +200,14 @@ def describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def check_trusted(name: str, source: str, trusted: bool) -> None:
+def check_trusted(name: str, source: str, trusted: bool, external: str = "") -> None:
     """Refuse a controller a received file names (a recording) unless it is built in or ``trusted``:
-    building it imports its module, which runs its code (issue 23)."""
-    if not trusted and name not in BUILTIN_CONTROLLERS:
+    building it imports its module, which runs its code (issue 23). ``external``: the file's
+    ``controller.external`` (or ``external_address``): a command it would run, refused the same way."""
+    if external and not trusted:
+        raise ConfigError(source, "controller.external", f"names an external controller ({external!r}): replaying "
+                          f"it would run that command or reach that address; give {TRUST_FLAG} if you trust this recording")
+    if not trusted and controller_name(name) not in BUILTIN_CONTROLLERS:
         raise ConfigError(source, "controller.class", f"{name!r} is not a built-in controller: replaying it would import "
                           f"and run its code; give {TRUST_FLAG} if you trust this recording")
 
@@ -253,15 +306,18 @@ def _append(folder: str) -> None:
 
 
 def load_controller_class(name: str, source: str = "", search_dir: str | Path | None = None, key: str = "controller.class") -> type:
-    """Import the controller class ``package.module:Name``; a one-line :class:`ConfigError` if it cannot be used.
+    """Import the controller class ``package.module:Name`` (a registered short name: its class,
+    imported already); a one-line :class:`ConfigError` if it cannot be used.
 
     The module is looked for on the Python path, then in ``search_dir``, then in the working
     folder, one module per folder (:func:`_import`).
     """
     if name == PAPER_CLASS:
         return PaperController
-    if not _NAME.fullmatch(name):
-        raise ConfigError(source, key, f"must be 'package.module:Name' (got {name!r})")
+    if isinstance(name, str) and name in CONTROLLERS:
+        return CONTROLLERS[name]
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise _name_error(source, key, name)
     module_name, attr = name.split(":")
     folder = _folder_of(module_name, search_dir)  # the scenario's folder, else the working folder
     try:

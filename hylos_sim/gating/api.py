@@ -30,12 +30,13 @@ STATUS = {EXIT_OK: "passed", EXIT_BOUNDS: "failed", EXIT_STOPPED: "a run stopped
 @dataclass(frozen=True)
 class CheckOptions:
     """What ``hylos-sim check`` takes: scenario names, files or folders (none: every shipped one),
-    seeds a scenario (default: its ``bounds.seeds.count``), ``--set`` overrides as ``KEY=VALUE``,
+    the ``tags`` to keep (``--tag``), seeds a scenario (default: its ``bounds.seeds.count``), ``--set`` overrides as ``KEY=VALUE``,
     a baseline to compare with or to save, the report files (``-``: standard output, one of them
     at most), ``workers`` local processes or a Dask scheduler's ``address``, the recordings'
     folder (``record`` False: none) and ``progress`` (the progress line on standard error)."""
 
     scenarios: tuple[str, ...] = ()
+    tags: tuple[str, ...] = ()  # only the scenarios carrying any of them (none: all named)
     seeds: int | None = None
     sets: tuple[str, ...] = ()
     baseline: str | None = None
@@ -102,7 +103,7 @@ def load(options: CheckOptions) -> tuple[list[ScenarioCheck], dict | None]:
 
     overrides = dict(parse_override(s) for s in options.sets)
     base = read_baseline(Path(options.baseline)) if options.baseline else None
-    checks = prepare(list(options.scenarios), options.seeds, overrides, list(options.sets))
+    checks = prepare(list(options.scenarios), options.seeds, overrides, list(options.sets), tags=list(options.tags) or None)
     out_dir = Path(options.out)
     if options.record and out_dir.exists() and not out_dir.is_dir():
         raise HylosError(f"--out {out_dir}: is a file, not a folder for the recordings")

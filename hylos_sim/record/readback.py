@@ -8,6 +8,7 @@ recording made at ``recording.truth_rate = run.sample_rate`` (the default) they 
 
 from __future__ import annotations
 
+import io
 import shutil
 import subprocess
 import sys
@@ -16,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import HylosError
-from ..files import atomic_path, pyplot
+from ..files import pyplot, write_bytes
 from ..signals import interrupt_since
 from ..sim.config import BoundsConfig
-from ..sim.metrics import METRICS, SOURCES, time_ns
+from ..sim.metrics import METRICS, SOURCES, after_ns
 
 
 
@@ -39,7 +40,8 @@ class RecordingError(HylosError):
         super().__init__(f"{path}: {message}")
 
 
-def _rerun_cli() -> str | None:
+def rerun_command() -> str | None:
+    """The ``rerun`` command beside this Python (its venv's), else on the PATH; None without one."""
     exe = Path(sys.executable).with_name("rerun")
     return str(exe) if exe.exists() else shutil.which("rerun")
 
@@ -53,7 +55,7 @@ def verify_file(path: Path) -> bool:
     """
     if not path.is_file():
         raise RecordingError(path, "no such recording")
-    cli = _rerun_cli()
+    cli = rerun_command()
     if cli is None:
         return True
     r = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
@@ -112,6 +114,10 @@ class RecordingReader:
 
     def __exit__(self, *exc) -> None:
         self._server.__exit__(*exc)
+
+    def text(self, entity: str) -> str | None:
+        """A static text the recording holds (``/meta/external_controller``, say), or None."""
+        return self._static_text(entity)
 
     def _reached(self) -> str:
         """How much of the run a cut recording holds: the time its traces reach, and its size."""
@@ -211,7 +217,6 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
         settle = float(rec.scenario.get("bounds", {}).get("settle_time", BoundsConfig().settle_time))
     except (TypeError, ValueError, AttributeError):
         raise RecordingError(rec.path, "its /meta/scenario has a malformed bounds.settle_time") from None
-    settle_ns = int(time_ns(settle))
     ended_early = rec.run_end.get("status", "complete") != "complete" or rec.cut_short() is not None
 
     def series(entity):
@@ -226,7 +231,8 @@ def recorded_metrics(rec: RecordingReader) -> dict[str, float]:
     after = {}  # each source's values after the settle time (as runs decide it: whole nanoseconds)
     for name in {METRICS[k].source for k in names}:
         t, v = series(SOURCES[name])
-        after[name] = np.abs(v[t >= settle_ns]) if v.ndim == 1 else v[t >= settle_ns]
+        keep = after_ns(t, settle)
+        after[name] = np.abs(v[keep]) if v.ndim == 1 else v[keep]
     return {k: METRICS[k].reduce(after[METRICS[k].source]) for k in names}
 
 
@@ -247,7 +253,8 @@ def summary(rec: RecordingReader) -> dict:
 
 
 def plot(rec: RecordingReader, out: Path) -> None:
-    """Pitch and roll against the ground slope, with the bounds, to a PNG (needs matplotlib)."""
+    """Pitch and roll against the ground slope, with the bounds, to a PNG, PDF or SVG by ``out``'s
+    suffix (``-``: a PNG on standard output); needs matplotlib."""
     plt = pyplot()
     bounds = rec.scenario.get("bounds", {})
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -265,6 +272,7 @@ def plot(rec: RecordingReader, out: Path) -> None:
     axes[1].set_xlabel("sim_time (s)")
     fig.suptitle(f"{rec.scenario.get('name', '')}: {rec.path.name}")
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110)
+    image = io.BytesIO()
+    fig.savefig(image, format=Path(out).suffix.lstrip(".").lower() if str(out) != "-" else "png", dpi=110)
     plt.close(fig)
+    write_bytes(out, image.getvalue(), "--plot")

@@ -44,7 +44,8 @@ import rerun as rr
 
 from ..control.kinematics import LEGS, JOINTS
 from ..plant.model import dc_current_scale
-from ..sim.metrics import WindingHeat, _dc_constants, margins_at, time_ns, traces
+from ..plant.dcmotor import WindingHeat, dc_constants
+from ..sim.metrics import margins_at, time_ns, traces
 from ..control.trajectory import wrap_angle
 
 LEG_COLORS = [[230, 90, 40], [40, 140, 230], [240, 180, 30], [120, 190, 70]]
@@ -75,6 +76,9 @@ FOLLOW_FOV = 50.0  # deg, vertical
 SERVO_GROUPS = {"hip": 0, "knee": 1, "steer": 2, "wheel": 3}  # group -> joint index in JOINTS
 
 
+EXTERNAL_PATH = "/meta/external_controller"  # an external controller's handshake (docs/protocol.md), JSON text
+
+
 def _time(t) -> rr.TimeColumn:
     return rr.TimeColumn("sim_time", duration=time_ns(t).astype("timedelta64[ns]"))
 
@@ -100,11 +104,12 @@ class Telemetry:
         self._amps = dc_current_scale(m)  # (16,) A per N m, or None
         if self._amps is not None:
             self._heat = WindingHeat(m, 1.0 / run.sample_rate)
-            self._dc_ids, self._heat_K = _dc_constants(m)[:2]  # actuator ids (the currents' columns) and the
+            self._dc_ids, self._heat_K = dc_constants(m)[:2]  # actuator ids (the currents' columns) and the
             # output's motor constant: the heat model's current is force / K
             self._heat_done = 0  # samples integrated so far
         self._truth_sent = 0
         self._ticks_sent = 0
+        self._external_sent = False
 
     # --- static ---------------------------------------------------------------------------
 
@@ -251,6 +256,11 @@ class Telemetry:
         if b > a:
             self._ticks(a, b)
             self._ticks_sent = b
+        if getattr(rlog, "external", None) and not self._external_sent:  # an external controller's handshake, once it is done
+            import json
+
+            self.rec.log(EXTERNAL_PATH, rr.TextDocument(json.dumps(rlog.external, indent=1, sort_keys=True)), static=True)
+            self._external_sent = True
 
     def _scalars(self, path: str, t, values: np.ndarray) -> None:
         """One scalar series (n,) or several (n, k) at times ``t`` (array, or a prebuilt TimeColumn)."""

@@ -17,7 +17,7 @@ from ..campaign import ExecutorLost, Run, RunRecord, execute, run_id
 from ..files import lock_folder, unlock_folder
 from . import journal
 from .journal import sweep_identity
-from .results import _jsonable, preload_writer
+from .results import jsonable, preload_writer
 from .spec import Sweep
 
 
@@ -114,7 +114,7 @@ class SweepRun:
                 nonlocal k
                 k += 1
                 row.identity = self.identity
-                journal.append(log, row, default=_jsonable)
+                journal.append(log, row, default=jsonable)
                 rows[row.run_id] = row
                 if progress:
                     progress(len(finished) + k, len(points), row)
