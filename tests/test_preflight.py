@@ -220,7 +220,7 @@ def test_a_path_fault_is_reported_before_a_missing_package(tmp_path, monkeypatch
 
 # --- the commands' shape -----------------------------------------------------------------------------
 
-PENDING = {"sweep.py", "check.py"}  # issue 32: their split is the campaign engine's branch; remove when merged
+PENDING: set[str] = set()  # commands whose split is still to come (sweep.py and check.py: the campaign engine's)
 
 
 def test_no_function_of_the_commands_is_over_60_lines():

@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 
 from ..gating.reports import format_table, recording_line, regressions, table_rows
-from .outputs import check_distinct, probe
+from .outputs import STREAM, Output, preflight, probe
 
 
 def options(args):
@@ -31,12 +31,13 @@ def command(args) -> int:
 
     opts = options(args)
     api.preflight(opts)
-    check_distinct(opts.outputs(), [])  # --junit X --json X: the second would overwrite the first
+    # the outputs' own faults, and --junit X --json X refused (the second would overwrite the first)
+    checked = preflight([Output(flag, path, STREAM) for flag, path in opts.outputs()])
     if opts.address:
         probe(opts.address, "--address", 8786)
     notify = None if args.quiet else (lambda line: print(line, file=sys.stderr))
     result = api.run_check(opts, run_batch, notify)
-    report(result, sys.stderr if "-" in [p for _, p in opts.outputs()] else sys.stdout)
+    report(result, checked.report)
     return result.code
 
 
