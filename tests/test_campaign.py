@@ -207,12 +207,15 @@ class Killer:
 
     def kill_when_started(self, proc: subprocess.Popen | None = None) -> int:
         data = b""
-        while not data.endswith(b"\n"):
-            ready, _, _ = select.select([self.fd], [], [], 300)  # a guard against a hang only
-            assert ready, "no run reached its second tick"
-            chunk = os.read(self.fd, 64)
-            assert chunk or proc is None or proc.poll() is None, "the campaign ended before its run blocked"
-            data += chunk
+        for _ in range(300):  # a guard against a hang only: each wait ends at the event, or to ask the campaign
+            ready, _, _ = select.select([self.fd], [], [], 1.0)
+            if ready:
+                data += os.read(self.fd, 64)
+                if data.endswith(b"\n"):
+                    break
+            elif proc is not None and proc.poll() is not None:
+                raise AssertionError(f"the campaign ended before its run blocked: {proc.communicate()}")
+        assert data.endswith(b"\n"), "no run reached its second tick"
         pid = int(data.decode())
         assert pid != os.getpid() and (proc is None or pid != proc.pid)  # a worker, not the campaign
         os.kill(pid, 9)

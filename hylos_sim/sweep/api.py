@@ -83,7 +83,7 @@ def load(options: SweepOptions) -> tuple[Sweep, Path]:
 def preflight(options: SweepOptions, out: Path) -> None:
     """The sweep's outputs refused now, not after the runs: the journal and results files, the
     recordings' folder, the plot's package."""
-    from ..files import check_output, need_matplotlib
+    from ..files import check_output
 
     check_options(options.workers, options.batch)
     check_output(out / "runs.jsonl", "--out", create_parent=True, devices=False)  # it creates the folder
@@ -92,9 +92,24 @@ def preflight(options: SweepOptions, out: Path) -> None:
         check_output(out / "results.csv", "--csv")
     if options.plot:
         check_output(options.plot, "--plot")
-        need_matplotlib(f"--plot {options.plot}")
+        _need_matplotlib(options.plot)
     if options.rrd and (out / "rrd").exists() and not (out / "rrd").is_dir():
         raise HylosError(f"--rrd: {out / 'rrd'} is a file, not a folder for the recordings")
+
+
+def _need_matplotlib(plot) -> None:
+    """--plot refused before any run where matplotlib cannot be imported (the command's preflight
+    says so first, in the same words: :func:`hylos_sim.commands.outputs.need_packages`)."""
+    import importlib.util
+
+    from ..files import PLOT_HINT
+
+    try:
+        there = importlib.util.find_spec("matplotlib") is not None
+    except (ImportError, ValueError):  # hidden in sys.modules (None), or half there
+        there = False
+    if not there:
+        raise HylosError(f"--plot {plot}: needs matplotlib, which is not installed: {PLOT_HINT}")
 
 
 def run_sweep(options: SweepOptions, runner: Runner, notify: Callable[[str], None] | None = None) -> SweepResult:
