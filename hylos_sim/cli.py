@@ -120,13 +120,48 @@ def build_parser() -> argparse.ArgumentParser:
     cc.add_argument("--scenario", default="flat_line", help="the scenario whose context it is built with and whose run gives the recorded measurements (default: flat_line)")
     cc.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (TOML value syntax); repeatable")
     cc.set_defaults(module="check_controller")
+    _falsify_parser(sub)
     ls = sub.add_parser("list", help="list scenarios, terrains and sweeps")
     ls.add_argument("--metrics", action="store_true", help="list the metric names instead")
     ls.set_defaults(module="listing")
     return parser
 
 
-SIMULATING = ("run", "inspect", "sweep", "check", "check-controller")  # the commands that load MuJoCo
+def _falsify_parser(sub) -> None:
+    """``hylos-sim falsify`` (docs/falsify.md)."""
+    fz = sub.add_parser("falsify", help="search scenario keys for where the controller breaks its bounds, judged over seeds "
+                        "(exit 0 nothing falsified, 1 falsified, 3 a run stopped)")
+    fz.add_argument("target", metavar="PROBLEM_OR_SCENARIO", help="a problem file or shipped problem's name (falsify/), "
+                    "or a scenario file or name with --vary")
+    fz.add_argument("--vary", action="append", metavar="KEY=LOW:HIGH|KEY=a,b,c", help="a key to search: a range (whole "
+                    "numbers: the integers LOW..HIGH) or choices (TOML values); repeatable")
+    fz.add_argument("--set", action="append", metavar="KEY=VALUE", help="hold a key at a value (TOML value syntax); repeatable")
+    fz.add_argument("--max", action="append", metavar="METRIC=THRESHOLD", help="a requirement instead of the scenario's "
+                    "bounds: METRIC at most THRESHOLD, a number or an expression of scenario keys (0.5*path.speed); repeatable")
+    fz.add_argument("--min", action="append", metavar="METRIC=THRESHOLD", help="as --max, METRIC at least THRESHOLD")
+    fz.add_argument("--optimiser", default="cmaes", choices=("cmaes", "random", "lhs", "tpe"),
+                    help="CMA-ES (default), random or Latin-hypercube sampling, optuna's TPE (if installed)")
+    fz.add_argument("--budget", type=int, metavar="N", help="search simulations, candidates x seeds (default: the problem's, or 300)")
+    fz.add_argument("--time", type=float, metavar="S", help="wall seconds of search at most (checked between generations)")
+    fz.add_argument("--seed", type=int, default=0, help="the optimiser's seed (default: 0)")
+    fz.add_argument("--seeds", type=int, metavar="N", help="seeds a candidate is judged over (default: 5)")
+    fz.add_argument("--quantile", type=float, metavar="Q", help="a counterexample's robustness at this quantile of its "
+                    "seeds is negative (default: 0.5, the median)")
+    fz.add_argument("--population", type=int, metavar="N", help="candidates a generation (default: max(8, 4 + 3 ln d))")
+    fz.add_argument("--confirm", type=int, default=2, metavar="N", help="falsifying candidates a generation run again "
+                    "on fresh seeds (default: 2)")
+    fz.add_argument("--first", action="store_true", help="stop at the first counterexample")
+    fz.add_argument("--out", metavar="DIR", help="output folder (default: results/falsify/<name>); its journal resumes a search")
+    fz.add_argument("--fresh", action="store_true", help="forget the output folder's journal instead of resuming")
+    fz.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    fz.add_argument("--address", metavar="ADDR", help="a running Dask scheduler (default: local worker processes)")
+    fz.add_argument("--record", action="store_true", help="record each counterexample's worst seed into <out>/rrd/")
+    fz.add_argument("--no-plot", action="store_true", help="no robustness.png (drawn when matplotlib is installed)")
+    fz.add_argument("--quiet", action="store_true", help="no banner and no progress line")
+    fz.set_defaults(module="falsify")
+
+
+SIMULATING = ("run", "inspect", "sweep", "check", "check-controller", "falsify")  # the commands that load MuJoCo
 
 
 def _import_mujoco_without_opengl() -> None:

@@ -66,6 +66,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("campaign", ("hylos_sim.campaign",)),  # runs in lock-step batches on an executor; the runner handed in from above
     ("sweep", ("hylos_sim.sweep",)),  # many points; the runs are handed in from above
     ("gating", ("hylos_sim.gating",)),  # scenarios over seeds judged by their gates; the runs handed in from above
+    ("falsify", ("hylos_sim.falsify",)),  # searching for counterexamples over seeds; the runs handed in from above
     ("composition", ("hylos_sim.run", "hylos_sim.report", "hylos_sim.commands",
                      "hylos_sim.testing", "hylos_sim.cli", "hylos_sim.__main__")),  # the run path and the commands
 ]

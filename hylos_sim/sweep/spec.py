@@ -124,6 +124,9 @@ def _check_spec(spec, mode: str, source: str, key: str) -> int:
     return 0
 
 
+check_spec = _check_spec  # the one validator, public: the falsifier's search space (hylos_sim/falsify/space.py) uses it too
+
+
 @dataclass
 class Sweep:
     source: Path
