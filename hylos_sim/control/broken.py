@@ -83,3 +83,30 @@ class RandomTargets:
 
 BROKEN = {"zeros": Zeros, "no_drive": NoDrive, "legs_still": LegsStill, "random": RandomTargets}
 """The broken controllers by short name (the gates' tests and ``hylos-sim check --help`` list them)."""
+
+
+class SomeSeeds:
+    """The paper's controller (its default keys), or :class:`Zeros` on a share of the seeds: at its
+    first tick it hashes the inclinometer's reading (its noise is drawn from ``run.seed``) with
+    ``options.salt`` into a number u in [0, 1) and stands still from then on when u < ``options.share``
+    (default 0.1: about one seed in ten). A controller that fails by the draw, for the seed rule of
+    ``hylos-sim falsify`` (tests/test_falsify.py): it sees only its measurements, as every controller."""
+
+    def __init__(self, context: ControllerContext):
+        self.share = float(context.options.get("share", 0.1))
+        self.salt = str(context.options.get("salt", "")).encode()
+        self.inner = PaperController(ControllerContext(context.params, context.path, context.dt, {}))
+        self.broken: bool | None = None
+
+    @staticmethod
+    def draw(m: Measurement, salt: bytes = b"") -> float:
+        import hashlib
+        import struct
+
+        digest = hashlib.sha256(struct.pack("<dd", float(m.phi), float(m.psi)) + salt).digest()
+        return int.from_bytes(digest[:8], "little") / 2.0 ** 64
+
+    def step(self, m: Measurement):
+        if self.broken is None:
+            self.broken = self.draw(m, self.salt) < self.share
+        return np.zeros((4, 4)) if self.broken else self.inner.step(m).targets
