@@ -155,6 +155,7 @@ def _falsify_parser(sub) -> None:
     fz.add_argument("--fresh", action="store_true", help="forget the output folder's journal instead of resuming")
     fz.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     fz.add_argument("--address", metavar="ADDR", help="a running Dask scheduler (default: local worker processes)")
+    fz.add_argument("--top", type=int, default=10, metavar="N", help="counterexamples written out and listed, worst first (default: 10)")
     fz.add_argument("--record", action="store_true", help="record each counterexample's worst seed into <out>/rrd/")
     fz.add_argument("--no-plot", action="store_true", help="no robustness.png (drawn when matplotlib is installed)")
     fz.add_argument("--quiet", action="store_true", help="no banner and no progress line")

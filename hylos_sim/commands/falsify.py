@@ -21,7 +21,7 @@ def options(args):
                           seed=args.seed, budget=args.budget, time=args.time, seeds=args.seeds,
                           quantile=args.quantile, population=args.population, confirm=args.confirm,
                           first=args.first, out=args.out, fresh=args.fresh, workers=args.workers,
-                          address=args.address, record=args.record, plot=not args.no_plot, progress=not args.quiet)
+                          address=args.address, record=args.record, top=args.top, plot=not args.no_plot, progress=not args.quiet)
 
 
 def command(args) -> int:
@@ -42,7 +42,7 @@ def command(args) -> int:
         return exit_code(exc)
     res = result.search
     print(format_table(res, result.files, stream=sys.stdout))
-    for c in res.counterexamples:
+    for c in res.counterexamples[: opts.top]:
         print(f"repeat: hylos-sim run {result.files[id(c)]} --check")
     first = res.first_counterexample_at
     print(f"hylos-sim falsify: {result.status}: {len(res.counterexamples)} counterexample(s) in {res.simulations} "

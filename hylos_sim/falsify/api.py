@@ -35,7 +35,7 @@ class FalsifyOptions:
     the candidates a generation confirmed on fresh seeds, ``first`` (stop at the first
     counterexample), the output folder (default ``results/falsify/<name>``), ``fresh`` (forget the
     journal), local ``workers`` or a Dask ``address``, ``record`` (the worst seeds' recordings),
-    ``plot`` and ``progress``."""
+    ``top`` (the counterexamples written out, worst first), ``plot`` and ``progress``."""
 
     target: str
     vary: tuple[str, ...] = ()
@@ -56,6 +56,7 @@ class FalsifyOptions:
     workers: int | None = None
     address: str | None = None
     record: bool = False
+    top: int = 10
     plot: bool = True
     progress: bool = False
 
@@ -110,6 +111,8 @@ def load(options: FalsifyOptions) -> tuple[Problem, Settings]:
                  options.seeds or problem.seeds, problem.quantile if options.quantile is None else options.quantile,
                  options.population, options.confirm, options.first)
     check_settings(s)
+    if not 1 <= options.top <= 10_000:
+        raise HylosError(f"--top {options.top}: must be between 1 and 10000")
     return problem, s
 
 
@@ -224,19 +227,22 @@ def write_outputs(search: Search, res: SearchResult, options: FalsifyOptions, ou
 
     problem, s = search.problem, search.s
     result = FalsifyResult(problem, res, out, stopped_code(res))
-    for rank, c in enumerate(res.counterexamples, 1):
+    top = res.counterexamples[: options.top]
+    for old in sorted((out / "counterexamples").glob("cx-*.toml")):  # an earlier search's, in this folder
+        old.unlink()
+    for rank, c in enumerate(top, 1):
         point = search.seed_point(c, c.fresh.worst_seed)
         result.files[id(c)] = report.write_counterexample(c, rank, out / "counterexamples", problem.scenario,
                                                           problem.bmax is not None or problem.bmin is not None, point)
-    if options.record and res.counterexamples:
-        result.recordings = record_worst(search, res, out / "rrd", executor)
+    if options.record and top:
+        result.recordings = record_worst(search, top, out / "rrd", executor)
     head = {"problem": problem.name, "status": result.status, "optimiser": s.optimiser, "seed": s.seed,
             "seeds": s.seeds, "quantile": s.quantile, "space": problem.space.describe()}
     cxs = [{**report.entry(c, result.files[id(c)]), "recording": result.recordings.get(id(c))}
-           for c in res.counterexamples]
+           for c in top]
     result.json = {
         "simulations": res.simulations, "first_counterexample_at": res.first_counterexample_at,
-        "counterexamples": cxs, "unconfirmed": [report.entry(c, None) for c in res.unconfirmed],
+        "counterexamples": cxs, "counterexamples_found": len(res.counterexamples), "unconfirmed": [report.entry(c, None) for c in res.unconfirmed],
         "confirmation_simulations": res.confirmations, "generations": res.generations,
         "runs_simulated": res.ran, "runs_from_journal": res.already, "stopped_runs": res.stopped_runs,
         "stopped_by": res.stop_reason, "status": result.status, "exit_code": result.code,
@@ -244,6 +250,9 @@ def write_outputs(search: Search, res: SearchResult, options: FalsifyOptions, ou
         "scenario": str(problem.scenario), "space": {d.key: d.spec() for d in problem.space.dims},
         "fixed": problem.space.fixed, "requirements": {"max": problem.bmax, "min": problem.bmin},
         "optimiser": s.optimiser, "seed": s.seed, "seeds": s.seeds, "quantile": s.quantile, "budget": s.budget,
+        "candidates": [{"overrides": c.overrides, "robustness": report.number(c.robustness), "generation": c.generation,
+                        "seeds_failed": c.search.failed, "worst_bound": c.search.worst_bound, "at": c.at}
+                       for c in res.candidates],
         "best_robustness": [[a, report.number(b)] for a, b in res.history], "seconds": round(res.seconds, 3),
         "versions": versions(),
     }
@@ -259,13 +268,13 @@ def write_outputs(search: Search, res: SearchResult, options: FalsifyOptions, ou
     return result
 
 
-def record_worst(search: Search, res: SearchResult, folder: Path, executor) -> dict[int, str]:
+def record_worst(search: Search, top: list, folder: Path, executor) -> dict[int, str]:
     """Each counterexample's worst fresh seed run again with a recording (the same run)."""
     from ..campaign import Run, execute
 
     folder.mkdir(parents=True, exist_ok=True)
     runs, which = [], []
-    for c in res.counterexamples:
+    for c in top:
         point = search.seed_point(c, c.fresh.worst_seed)
         runs.append(Run(str(search.problem.scenario), point, float(c.scenario.run.duration), str(folder)))
         which.append(c)

@@ -55,8 +55,9 @@ def entry(c: Candidate, file: Path | None) -> dict:
 
 
 def ranked_rows(result: SearchResult, files: dict[int, Path]) -> list[list[str]]:
+    """The counterexamples written out (those with a file), worst first."""
     rows = []
-    for rank, c in enumerate(result.counterexamples, 1):
+    for rank, c in enumerate([c for c in result.counterexamples if id(c) in files], 1):
         rows.append([str(rank), f"{c.fresh.robustness:+.3f}", f"{c.search.robustness:+.3f}",
                      f"{c.fresh.failed}/{len(c.fresh.seeds)}", f"{c.search.failed}/{len(c.search.seeds)}",
                      c.fresh.worst_bound, overrides_text(c.overrides), str(files.get(id(c), ""))])
