@@ -235,3 +235,25 @@ def test_the_command_prints_the_ranked_table_and_exits_1_when_falsified(tmp_path
     assert "hylos-sim falsify: " in out and "simulations" in out
     for c in data["counterexamples"] + data["unconfirmed"]:  # the threshold read from each candidate's speed
         assert c["bounds"]["max"]["tracking_error_max_m"] == pytest.approx(0.5 * c["overrides"]["path.speed"] + 0.05)
+
+
+@pytest.mark.skipif(__import__("importlib.util").util.find_spec("optuna") is not None, reason="optuna is installed")
+def test_tpe_without_optuna_is_refused_in_one_line(tmp_path, capsys):
+    assert main(["falsify", "flat_line", "--vary", "path.speed=0.1:0.2", "--optimiser", "tpe", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--optimiser tpe: needs the optuna package" in err
+
+
+def test_a_problem_file_is_loaded_with_its_space_requirements_and_defaults():
+    from hylos_sim.falsify.problem import load_problem
+
+    p = load_problem(ROOT / "falsify" / "flat_scaled.toml")
+    assert p.scenario == (ROOT / "scenarios" / "flat_line.toml").resolve()
+    assert [d.key for d in p.space.dims] == ["path.speed", "path.heading_deg"] and p.space.fixed == {"run.duration": 8.0}
+    from hylos_sim.scenario import load_scenario
+
+    bmax, bmin = p.bounds(load_scenario(p.scenario, {"path.speed": 0.3}))
+    assert bmax == {"tracking_error_max_m": pytest.approx(1.3 * 0.3 + 0.05), "cross_track_max_m": 0.1} and bmin == {}
+    for f in sorted((ROOT / "falsify").glob("*.toml")):  # every shipped problem loads, its corners can run
+        q = load_problem(f)
+        q.space.checker().check(q.space.corners())
