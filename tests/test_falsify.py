@@ -223,16 +223,22 @@ def test_results_json_has_the_keys_and_each_counterexample_file_fails_run_check(
     for entry in data["counterexamples"][:2]:
         assert main(["run", entry["scenario_file"], "--check", "--no-rrd", "--quiet"]) == 1
         assert "tracking_error_max_m" in capsys.readouterr().out
+    # check takes it too, over its own seeds, and fails it
+    assert main(["check", cx["scenario_file"], "--seeds", "2", "--no-rrd", "--quiet"]) == 1
 
 
 def test_the_command_prints_the_ranked_table_and_exits_1_when_falsified(tmp_path, capsys):
     code = main(["falsify", "flat_line", "--vary", "path.speed=0.05:0.6", "--set", "run.duration=5.0", "--max",
                  "tracking_error_max_m=0.5*path.speed + 0.05", "--budget", "8", "--seeds", "2", "--population", "4",
-                 "--optimiser", "lhs", "--workers", "2", "--out", str(tmp_path), "--quiet", "--no-plot"])
+                 "--optimiser", "lhs", "--workers", "2", "--out", str(tmp_path), "--quiet", "--no-plot", "--top", "1",
+                 "--record"])
     out = capsys.readouterr().out
     data = json.loads((tmp_path / "results.json").read_text())
     assert code == (1 if data["counterexamples"] else 0)
     assert "hylos-sim falsify: " in out and "simulations" in out
+    assert len(data["counterexamples"]) <= 1 and data["counterexamples_found"] >= len(data["counterexamples"])
+    for c in data["counterexamples"]:  # --record: the worst fresh seed's recording
+        assert Path(c["recording"]).is_file() and Path(c["recording"]).parent == tmp_path / "rrd"
     for c in data["counterexamples"] + data["unconfirmed"]:  # the threshold read from each candidate's speed
         assert c["bounds"]["max"]["tracking_error_max_m"] == pytest.approx(0.5 * c["overrides"]["path.speed"] + 0.05)
 
