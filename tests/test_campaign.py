@@ -130,6 +130,37 @@ def test_a_lost_record_round_trips_and_reads_as_lost():
     assert RunRecord.from_json(old).is_lost()
 
 
+# --- the engine on a runner without physics --------------------------------------------------------
+
+def fake_runner(scenario: str, points: list[dict], rrd_dir, nthread: int) -> list[RunRecord]:
+    """A runner without physics (module-level: the pool pickles it by name): each attempt leaves
+    a file in the folder ``scenario`` names; a point with ``die`` kills its worker process."""
+    out = []
+    for p in points:
+        (Path(scenario) / f"attempt-{p['k']}-{os.getpid()}").touch()
+        if p.get("die"):
+            os._exit(1)
+        rec = RunRecord.new(p)
+        rec.passed, rec.metrics = True, {"k": p["k"]}
+        out.append(rec)
+    return out
+
+
+def test_a_point_that_kills_its_worker_is_run_again_alone_once_then_lost_and_takes_none_with_it(tmp_path):
+    from hylos_sim.campaign import execute
+    from hylos_sim.campaign.engine import KILLED_AGAIN
+
+    runs = [Run(str(tmp_path), {"k": k, "die": k == 3}, 1.0) for k in range(8)]
+    seen = []
+    records = execute(runs, fake_runner, workers=2, batch=4, on_record=lambda i, r: seen.append(i))
+    assert sorted(seen) == list(range(8))  # each record given once, as it came back
+    assert records[3].lost and records[3].error == KILLED_AGAIN and not records[3].passed
+    assert all(r.passed and not r.lost and r.metrics == {"k": k} for k, r in enumerate(records) if k != 3)
+    attempts = {k: len(list(tmp_path.glob(f"attempt-{k}-*"))) for k in range(8)}
+    assert attempts[3] == 2  # in its batch, then alone: once
+    assert all(1 <= n <= 2 for n in attempts.values())
+
+
 # --- a worker killed mid-campaign: no seed lost ------------------------------------------------------
 
 BLOCKER = '''
@@ -339,3 +370,33 @@ def test_the_python_example_of_docs_extending_runs_as_written(tmp_path, monkeypa
     assert ns["check"].status in ("passed", "failed") and len(ns["check"].checks[0].seeds) == 2
     out = capsys.readouterr().out
     assert "2 runs of flat_line" in out and ns["check"].status in out
+
+
+def test_ctrl_c_stops_a_check_with_a_run_in_flight(tmp_path):
+    """SIGINT (as a terminal's Ctrl-C: to the whole group) while a run blocks in its worker: the
+    check stops its workers and exits 130 with no traceback, rather than waiting for the run."""
+    import signal
+
+    from conftest import ctrl_c_works
+
+    killer = Killer(tmp_path)
+    sets = [a for s in killer.sets() + [f"{k}={v}" for k, v in SHORT.items()] for a in ("--set", s)]
+    proc = subprocess.Popen([sys.executable, "-m", "hylos_sim", "check", str(FLAT), "--seeds", "2", *sets, "--no-rrd",
+                             "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=ctrl_c_works, start_new_session=True)
+    try:
+        data = b""
+        while not data.endswith(b"\n"):
+            ready, _, _ = select.select([killer.fd], [], [], 300)
+            assert ready, "no run reached its second tick"
+            data += os.read(killer.fd, 64)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)  # a guard only: a check that waited for the run would never end
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        killer.close()
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(data), 0)  # the blocked run's worker is gone with it
