@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 from ..campaign import Run, RunRecord, execute, run_id
 from ..campaign.engine import Runner
-from ..errors import ConfigError, HylosError
+from ..errors import ConfigError
 from ..gating.gates import seed_overrides
 from ..sweep import journal
 from . import optim, robustness
@@ -262,13 +262,9 @@ class Search:
             self.result.stopped_runs += c.fresh.stopped
 
     def check_corners(self) -> None:
-        """The space's corners checked as runs would start them, before the first run."""
-        try:
-            self.space.checker().check(self.space.corners())
-        except ConfigError:
-            raise
-        except Exception as exc:  # a check that cannot tell: the candidates are checked one by one anyway
-            raise HylosError(f"{self.problem.source}: the search space could not be checked: {exc}") from None
+        """The space's corners checked as runs would start them, before the first run (a one-line
+        ConfigError naming the key and the point)."""
+        self.space.checker().check(self.space.corners())
 
 
 def overrides_text(overrides: dict[str, Any]) -> str:
