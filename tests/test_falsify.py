@@ -230,12 +230,13 @@ def test_results_json_has_the_keys_and_each_counterexample_file_fails_run_check(
 def test_the_command_prints_the_ranked_table_and_exits_1_when_falsified(tmp_path, capsys):
     code = main(["falsify", "flat_line", "--vary", "path.speed=0.05:0.6", "--set", "run.duration=5.0", "--max",
                  "tracking_error_max_m=0.5*path.speed + 0.05", "--budget", "8", "--seeds", "2", "--population", "4",
-                 "--optimiser", "lhs", "--workers", "2", "--out", str(tmp_path), "--quiet", "--no-plot", "--top", "1",
+                 "--optimiser", "lhs", "--workers", "2", "--out", str(tmp_path), "--quiet", "--top", "1",
                  "--record"])
     out = capsys.readouterr().out
     data = json.loads((tmp_path / "results.json").read_text())
     assert code == (1 if data["counterexamples"] else 0)
     assert "hylos-sim falsify: " in out and "simulations" in out
+    assert (tmp_path / "robustness.png").stat().st_size > 0  # matplotlib is in the test extra
     assert len(data["counterexamples"]) <= 1 and data["counterexamples_found"] >= len(data["counterexamples"])
     for c in data["counterexamples"]:  # --record: the worst fresh seed's recording
         assert Path(c["recording"]).is_file() and Path(c["recording"]).parent == tmp_path / "rrd"

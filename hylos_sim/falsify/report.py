@@ -99,17 +99,21 @@ def markdown(result: SearchResult, files: dict[int, Path], head: dict) -> str:
 
 
 def plot_history(result: SearchResult, path: Path, title: str) -> None:
+    """Each candidate's robustness (a dot at the simulations through it) and the best so far (a
+    step line), on a symmetric log scale (linear within +-0.5: a stopped run's -1000 fits too)."""
     from ..files import pyplot
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    xs = [a for a, _ in result.history]
-    ys = [max(b, -2.0) for _, b in result.history]
-    ax.step(xs, ys, where="post")
+    ax.scatter([c.at for c in result.candidates], [c.robustness for c in result.candidates], s=10, color="0.6",
+               label="a candidate (the quantile over its seeds)")
+    ax.step([a for a, _ in result.history], [b for _, b in result.history], where="post", label="the best so far")
     ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_yscale("symlog", linthresh=0.5)
     ax.set_xlabel("simulations")
-    ax.set_ylabel("best robustness so far (clipped at -2)")
+    ax.set_ylabel("robustness (< 0: broken)")
     ax.set_title(title)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
