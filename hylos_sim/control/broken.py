@@ -11,6 +11,8 @@ own scenarios: a gate that one of these passes does not say that the robot did i
 - :class:`LegsStill`: the wheels spin at the reference's speed, steering and legs held: the robot
   drives straight ahead at the nominal speed and the platform follows the ground.
 - :class:`RandomTargets`: seeded random joint speeds within the servos' limits (option ``seed``).
+- :class:`SomeSeeds`: the paper's controller, standing still on about one seed in ten (not in
+  :data:`BROKEN`: it passes most seeds; the seed rule of ``hylos-sim falsify`` is proven with it).
 
 Choose one with ``--set controller.class=hylos_sim.control.broken:Zeros``.
 """
