@@ -12,7 +12,7 @@ counterexample, confirmed on fresh seeds); a problem that holds runs its whole b
 simulations counted are the search's (candidates x seeds, ARCH-COMP's "simulations"); the
 confirmations on fresh seeds come on top and are reported beside them.
 
-``--throughput``: the first trial's runs (its journal) replayed with bare ``mj_step`` on every core
+``--throughput``: the first trial run again, then its runs (its journal) replayed with bare ``mj_step`` on every core
 (``bench_sweep.ceiling``: the robot's physics alone), against the simulated seconds per wall
 second of the whole search (the optimiser, the point checks, the generations' barriers included).
 """
@@ -113,8 +113,9 @@ def main() -> None:
             print(f"{problem:<18} {optimiser:<8} {sum(r['falsified'] for r in rs):>4} of {len(rs):<3} {med:>21} "
                   f"{sum(r['unconfirmed'] for r in rs):>12} "
                   f"{sum(r['simulations'] + r['confirmations'] for r in rs):>6}")
-    if args.throughput and rows:
-        r = rows[0]
+    if args.throughput and rows:  # the first trial again, timed just before the ceiling (the machine's load alike)
+        r = trial(rows[0]["problem"], rows[0]["optimiser"], rows[0]["seed"], tmp / "throughput", args.budget, args.seeds,
+                  args.workers)
         rate, ceil, ratio = throughput(Path(r["out"]), r["wall_s"])
         print(f"\nthroughput ({r['problem']} {r['optimiser']} seed {r['seed']}): {rate:.1f} simulated s per wall s "
               f"against a ceiling of {ceil:.1f} (every core, bare mj_step on the same runs): {ratio:.2f}")
