@@ -264,3 +264,13 @@ def test_a_problem_file_is_loaded_with_its_space_requirements_and_defaults():
     for f in sorted((ROOT / "falsify").glob("*.toml")):  # every shipped problem loads, its corners can run
         q = load_problem(f)
         q.space.checker().check(q.space.corners())
+
+
+def test_time_stops_the_search_between_generations_and_a_copy_of_a_journal_resumes_without_running(whole, tmp_path):
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(whole.out, folder)
+    again = run_falsify(problem_opts(folder, time=1e-6), run_batch)  # budget and time are not the search's identity
+    assert again.search.generations == 1 and again.search.stop_reason.startswith("the time")
+    assert again.search.ran == 0 and table(again) == table(whole)[: len(table(again))]

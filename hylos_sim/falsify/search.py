@@ -13,7 +13,7 @@ Every run's record is appended to the journal (``runs.jsonl`` in the output fold
 format) as it comes back. The optimisers are deterministic for their seed, so a search started
 again replays its generations from the journal (the same asks for the same tells) and runs only
 what it has not: resumable after Ctrl-C with nothing run twice. ``budget`` counts the search's
-simulations (candidates x seeds; the confirmations come on top), ``time`` its wall seconds.
+simulations (candidates x seeds; the confirmations come on top), ``time`` its wall seconds (checked between generations: the first always runs).
 """
 
 from __future__ import annotations
@@ -202,9 +202,9 @@ class Search:
     # -- the loop --------------------------------------------------------------------------------
     def run(self) -> SearchResult:
         s, res = self.s, self.result
-        start = time.perf_counter()
         self.load_journal()
         self.check_corners()
+        start = time.perf_counter()  # the search's time: from its first generation, checked between them
         d = len(self.space.dims)
         population = s.population or optim.default_population(d)
         opt = optim.make(s.optimiser, d, population, s.seed)
@@ -215,7 +215,7 @@ class Search:
             if res.simulations >= s.budget:
                 res.stop_reason = f"the budget of {s.budget} simulations"
                 break
-            if s.time is not None and time.perf_counter() - start >= s.time:
+            if s.time is not None and res.generations and time.perf_counter() - start >= s.time:
                 res.stop_reason = f"the time of {s.time:g} s"
                 break
             xs = opt.ask()
