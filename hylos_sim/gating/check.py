@@ -69,17 +69,20 @@ class ScenarioCheck:
 
 
 def _toml(v: Any) -> str:
-    from ..config import _toml_value
+    from ..config import toml_value
 
-    return _toml_value(v)
+    return toml_value(v)
 
 
-def resolve(items: list[str]) -> list[tuple[str, Path]]:
-    """Scenario files from names, files and folders (a folder: its ``*.toml``); none: every shipped one."""
+def resolve(items: list[str], tags: list[str] | None = None) -> list[tuple[str, Path]]:
+    """Scenario files from names, files and folders (a folder: its ``*.toml``); none: every shipped one.
+    ``tags``: only those carrying any of them (the scenario's ``tags``); a tag none of them carries
+    is an error (a misspelt tag would otherwise select nothing, or too little, and pass)."""
     from ..data import SCENARIO_DIR, scenario_path
 
     if not items:
-        return [(p.stem, p) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
+        out = [(p.stem, p) for p in sorted(SCENARIO_DIR.glob("*.toml"))]
+        return select_tagged(out, tags, "shipped") if tags else out
     out: list[tuple[str, Path]] = []
     for item in items:
         p = Path(item)
@@ -96,16 +99,30 @@ def resolve(items: list[str]) -> list[tuple[str, Path]]:
         if key in seen:
             raise HylosError(f"{label}: named twice (also as {seen[key]})")
         seen[key] = label
-    return out
+    return select_tagged(out, tags, "named") if tags else out
 
 
-def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str] | None = None) -> list[ScenarioCheck]:
+def select_tagged(found: list[tuple[str, Path]], tags: list[str], which: str = "named") -> list[tuple[str, Path]]:
+    """The scenarios of ``found`` that carry any of ``tags``; HylosError naming a tag none carries."""
+    from ..scenario import scenario_tags
+
+    carried = {label: set(scenario_tags(path)) for label, path in found}
+    have = set().union(*carried.values())
+    for tag in tags:
+        if tag not in have:
+            raise HylosError(f"--tag {tag}: no {which} scenario carries it (their tags: {', '.join(sorted(have)) or 'none'})")
+    return [(label, path) for label, path in found if carried[label] & set(tags)]
+
+
+def prepare(items: list[str], seeds: int | None, overrides: dict, sets: list[str] | None = None,
+            tags: list[str] | None = None) -> list[ScenarioCheck]:
     """Load every scenario with the overrides (bad input: one ConfigError line, before anything runs);
-    ``sets``: the overrides as the user typed them, for the reproduce commands."""
+    ``sets``: the overrides as the user typed them, for the reproduce commands; ``tags``: only the
+    scenarios carrying any of them (:func:`resolve`)."""
     from ..scenario import load_scenario
 
     checks = []
-    for label, path in resolve(items):
+    for label, path in resolve(items, tags):
         sc = load_scenario(path, overrides)
         n = seeds if seeds is not None else (sc.bounds.seeds.count if sc.bounds.seeds is not None else 1)
         if not (sc.bounds.max or sc.bounds.min or sc.bounds.seeds):
@@ -136,13 +153,36 @@ def run_all(checks: list[ScenarioCheck], runner: Runner, workers: int | None = N
     from ..campaign import execute
 
     todo = runs_of(checks)
-    records = execute([r for _, _, r in todo], runner, address=address, workers=workers, batch=batch, show=progress)
+    records = execute([r for _, _, r in todo], runner, address=address, workers=workers, batch=batch, show=progress,
+                      preload=preload_judgement)
     rows: dict[int, dict[int, RunRecord]] = {id(c): {} for c in checks}
     for (c, k, _), record in zip(todo, records):
         rows[id(c)][k] = record
     for c in checks:
         c.rows = [rows[id(c)][k] for k in c.seeds]
         c.gates = judge(c.scenario, c.seeds, c.metrics)
+
+
+def preload_judgement() -> "threading.Thread":  # noqa: F821
+    """Import what the judgement and the reports need once the runs are done (scipy.stats for the
+    exceed gates' binomial test: 1.8 s of a check's serial tail on a 2-core machine, the package
+    versions) on a background thread while the runs go on; the engine starts it once its workers
+    are forked and joins it before it forks any other. A daemon: a check that stops early does
+    not wait for it."""
+    import threading
+
+    def load() -> None:
+        try:
+            from ..version import versions
+
+            versions()
+            import scipy.stats  # noqa: F401
+        except Exception:  # the judgement will say what is missing
+            pass
+
+    t = threading.Thread(target=load, name="hylos-sim judgement", daemon=True)
+    t.start()
+    return t
 
 
 def to_record(checks: list[ScenarioCheck]) -> list[tuple[ScenarioCheck, int]]:
