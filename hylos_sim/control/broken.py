@@ -11,6 +11,8 @@ own scenarios: a gate that one of these passes does not say that the robot did i
 - :class:`LegsStill`: the wheels spin at the reference's speed, steering and legs held: the robot
   drives straight ahead at the nominal speed and the platform follows the ground.
 - :class:`RandomTargets`: seeded random joint speeds within the servos' limits (option ``seed``).
+- :class:`SomeSeeds`: the paper's controller, standing still on about one seed in ten (not in
+  :data:`BROKEN`: it passes most seeds; the seed rule of ``hylos-sim falsify`` is proven with it).
 
 Choose one with ``--set controller.class=hylos_sim.control.broken:Zeros``.
 
@@ -113,3 +115,29 @@ BROKEN = {"zeros": Zeros, "no_drive": NoDrive, "legs_still": LegsStill, "random"
 
 WORSE = {"noisy": NoisyTargets}
 """The mildly worse controllers by short name: each run may keep its bounds; the gates over seeds must not."""
+
+class SomeSeeds:
+    """The paper's controller (its default keys), or :class:`Zeros` on a share of the seeds: at its
+    first tick it hashes the inclinometer's reading (its noise is drawn from ``run.seed``) with
+    ``options.salt`` into a number u in [0, 1) and stands still from then on when u < ``options.share``
+    (default 0.1: about one seed in ten). A controller that fails by the draw, for the seed rule of
+    ``hylos-sim falsify`` (tests/test_falsify.py): it sees only its measurements, as every controller."""
+
+    def __init__(self, context: ControllerContext):
+        self.share = float(context.options.get("share", 0.1))
+        self.salt = str(context.options.get("salt", "")).encode()
+        self.inner = PaperController(ControllerContext(context.params, context.path, context.dt, {}))
+        self.broken: bool | None = None
+
+    @staticmethod
+    def draw(m: Measurement, salt: bytes = b"") -> float:
+        import hashlib
+        import struct
+
+        digest = hashlib.sha256(struct.pack("<dd", float(m.phi), float(m.psi)) + salt).digest()
+        return int.from_bytes(digest[:8], "little") / 2.0 ** 64
+
+    def step(self, m: Measurement):
+        if self.broken is None:
+            self.broken = self.draw(m, self.salt) < self.share
+        return np.zeros((4, 4)) if self.broken else self.inner.step(m).targets
