@@ -25,10 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import load_config, read_toml
+from ..config import read_toml
 from ..config import field as cfield
 from ..errors import ConfigError
 from ..sim.metrics import METRICS
+from ..sweep.spec import load_spec_file
 from . import expr
 from .space import Space, make_space
 
@@ -125,14 +126,8 @@ def load_problem(path: str | Path) -> Problem:
     """A problem file, checked in one ConfigError line (its scenario, space and requirements)."""
     path = Path(path)
     src = str(path)
-    data = read_toml(path)
-    if "falsify" not in data:
-        raise ConfigError(src, "falsify.scenario", "is required: the base scenario file")
-    spec = load_config(ProblemFile, data, src)
+    spec, scenario = load_spec_file(path, ProblemFile, "falsify")
     head = spec.falsify
-    scenario = (path.parent / head.scenario).resolve()
-    if not scenario.is_file():
-        raise ConfigError(src, "falsify.scenario", f"no such file {scenario}")
     bmax, bmin = check_bounds_table(spec.bounds, src) if spec.bounds else (None, None)
     return Problem(head.name or path.stem, src, make_space(scenario, spec.vary, spec.fixed, src), bmax, bmin,
                    head.description, head.budget, head.seeds, head.quantile)

@@ -180,20 +180,30 @@ def _draw(spec, rng: np.random.Generator):
     return values[int(rng.integers(len(values)))]
 
 
+def load_spec_file(path: str | Path, cls: type, table: str) -> tuple[Any, Path]:
+    """A file in the sweep files' style (a sweep, a falsification problem): its typed spec
+    (``cls``, one ConfigError line) and the base scenario its ``[table] scenario`` names, resolved
+    beside the file."""
+    path = Path(path)
+    src = str(path)
+    data = read_toml(path)
+    if table not in data:
+        raise ConfigError(src, f"{table}.scenario", "is required: the base scenario file")
+    spec = load_config(cls, data, src)
+    scenario = (path.parent / getattr(spec, table).scenario).resolve()
+    if not scenario.is_file():
+        raise ConfigError(src, f"{table}.scenario", f"no such file {scenario}")
+    return spec, scenario
+
+
 def load_sweep(path: str | Path, check_points: bool = True) -> Sweep:
     """Load a sweep file through the typed validation scenarios use (one ConfigError line), and
     check every point as a run would (its scenario, its terrain, its path inside the terrain, the
     memory its logs need) before the first run. ``check_points=False``: the spec alone."""
     path = Path(path)
-    data = read_toml(path)
     src = str(path)
-    if "sweep" not in data:
-        raise ConfigError(src, "sweep.scenario", "is required: the base scenario file")
-    spec = load_config(SweepFile, data, src)
+    spec, scenario = load_spec_file(path, SweepFile, "sweep")
     head = spec.sweep
-    scenario = (path.parent / head.scenario).resolve()
-    if not scenario.is_file():
-        raise ConfigError(src, "sweep.scenario", f"no such file {scenario}")
     name = head.name or path.stem
     check_name(name, src, "sweep.name")  # it names the output folder
     if not spec.vary:
